@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 import scipy.special as sps
 
-from vaultopt.elliptic import ELLIP_FE, ELLIP_KE, carlson_legendre, ellip_fe, ellip_KE
+from vaultopt.elliptic import (ELLIP_FE, ELLIP_KE, carlson_legendre, ellip_fd, ellip_fe, ellip_KD,
+                               ellip_KE, fd_partials)
 
 PI = math.pi
 KS = [0.0, 0.05, -0.1, 0.3, 0.5, -0.5, 0.7, 0.9, 0.95, 0.99, -0.99]
@@ -208,3 +209,53 @@ def test_derivatives_continuous_across_branch_switches(phi0):
     Fa, _ = _fe(phi0 - 1e-9, k)
     Fb, _ = _fe(phi0 + 1e-9, k)
     assert abs(Fb[0] - Fa[0] - 2e-9 / math.sqrt(1 - k * k * math.sin(phi0) ** 2)) < 1e-14
+
+
+# ----------------------------------------------------------------------------- (F, D) and partials
+def _fd_numeric(phi, k):
+    ph, kk = ca.SX.sym("phi"), ca.SX.sym("k")
+    K, Dc = ellip_KD(kk)
+    F, D = ellip_fd(ph, kk, (K, Dc))
+    P = fd_partials(ph, kk, F, D, K, Dc)
+    f = ca.Function("fd", [ph, kk], [ca.vertcat(F, D, K, Dc), P])
+    w, P = f(phi, k)
+    return np.asarray(w).ravel(), np.asarray(P)
+
+
+def _scipy_w(phi, k):
+    m = k * k
+    F, E = sps.ellipkinc(phi, m), sps.ellipeinc(phi, m)
+    K, Ek = sps.ellipk(m), sps.ellipe(m)
+    return np.array([F, (F - E) / m, K, (K - Ek) / m])
+
+
+@pytest.mark.parametrize("k", [0.05, 0.1, 0.3, 0.6, 0.9, 0.99])
+def test_D_and_closed_form_partials_match_scipy(k):
+    """D = (F - E)/k^2 and its complete form equal scipy's (F - E)/k^2 (to 1e-12 relative, the
+    cancellation in scipy's difference included); the closed-form partials of fd_partials equal
+    central finite differences of scipy in phi and k (to 1e-6 relative: FD truncation)."""
+    h = 1e-5
+    for phi in np.concatenate([PHIS[::37], [-PI / 2, PI / 2, PI, 3.3]]):
+        w, P = _fd_numeric(phi, k)
+        ws = _scipy_w(phi, k)
+        assert np.all(np.abs(w - ws) < 1e-12 * np.maximum(1.0, np.abs(ws)) / (k * k)), (phi, w, ws)
+        dphi = (_scipy_w(phi + h, k) - _scipy_w(phi - h, k)) / (2 * h)
+        dk = (_scipy_w(phi, k + h) - _scipy_w(phi, k - h)) / (2 * h)
+        tol = (1e-6 if k < 0.9 else 1e-4) * np.maximum(1.0, np.abs(dk))
+        assert np.all(np.abs(P[:, 0] - dphi) < 1e-6 * np.maximum(1.0, np.abs(dphi))), phi
+        assert np.all(np.abs(P[:, 1] - dk) < tol), (phi, P[:, 1], dk)
+
+
+def test_closed_form_partials_equal_algorithmic_derivatives():
+    """The closed forms equal CasADi's derivatives through the Carlson duplication steps (the
+    collocation uses the first, the simulator's Newton the second) to 1e-10."""
+    ph, kk = ca.SX.sym("phi"), ca.SX.sym("k")
+    K, Dc = ellip_KD(kk)
+    F, D = ellip_fd(ph, kk, (K, Dc))
+    w = ca.vertcat(F, D, K, Dc)
+    f = ca.Function("ad", [ph, kk], [fd_partials(ph, kk, F, D, K, Dc),
+                                     ca.jacobian(w, ca.vertcat(ph, kk))])
+    for k in (0.03, 0.2, 0.5, 0.8, 0.95):
+        for phi in (-PI / 2, -1.0, 0.3, PI / 2, 2.0, 0.75 * PI + 1e-3, 3.4):
+            P, J = (np.asarray(v) for v in f(phi, k))
+            assert np.max(np.abs(P - J) / np.maximum(1.0, np.abs(J))) < 1e-10, (k, phi)

@@ -222,3 +222,28 @@ def test_release_short_of_straight_is_not_valid(problem):
     _check_release_chord(sim, 0.99)
     assert sim.outcome == "no_release" and "not straight" in sim.reason
     assert sim.summary["outcome"] == "no_release"
+
+
+def test_nlp_derivatives_equal_casadi_own(problem):
+    """The NLP's Jacobian (generated block by block) and exact Hessian of the Lagrangian (with the
+    elliptic integrals as variables) equal CasADi's own MX derivatives of the same NLP, at the
+    initial guess with random multipliers (mesh of 3 intervals)."""
+    from vaultopt.collocation import Transcription
+    from vaultopt.optimise import _spec, guess_from_trajectory
+    import casadi as ca
+    d = problem.to_dict()
+    d["optimisation"]["mesh_intervals"] = 3
+    p3 = problem_from_dict(d, path=str(REF))
+    tr = Transcription(_spec(p3))
+    sim0 = wf.simulate_problem(p3)
+    w0 = guess_from_trajectory(tr, sim0.columns, p3.torques, float(sim0.release_time))
+    _, fns = tr.derivatives()
+    lam = np.random.default_rng(1).normal(size=tr.g.shape[0])
+    J = np.asarray(fns["jac_g"](w0, [])[1].full())
+    H = np.asarray(fns["hess_lag"](w0, [], 0.7, lam).full())
+    Jr = np.asarray(ca.Function("j", [tr.w], [ca.jacobian(tr.g, tr.w)])(w0).full())
+    Lag = 0.7 * tr.J + ca.dot(ca.DM(lam), tr.g)
+    Hr = np.asarray(ca.Function("h", [tr.w], [ca.triu(ca.hessian(Lag, tr.w)[0])])(w0).full())
+    assert np.max(np.abs(J - Jr)) < 1e-9 * max(1.0, np.max(np.abs(Jr)))
+    assert np.max(np.abs(H - Hr)) < 1e-9 * max(1.0, np.max(np.abs(Hr)))
+    assert np.count_nonzero(H) > 0 and np.count_nonzero(J) > 0

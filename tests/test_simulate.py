@@ -154,3 +154,17 @@ def test_inverse_dynamics_reproduces_prescribed_motion(model):
     assert np.max(np.abs(r.columns["phi_rad"] - phi_p)) < 1e-4
     assert np.max(np.abs(r.columns["theta_rad"] - th_p)) < 1e-4
     assert np.max(np.abs(r.columns["x1_m"] - np.interp(t, inv.t, inv.x[0]))) < 1e-4
+
+
+def test_wrist_rate_is_the_time_derivative_of_the_wrist_angle(ref):
+    """dbeta/dt (implicit-function theorem with the closed-form elliptic derivatives) equals the
+    numerical derivative of beta along the trajectory. Left out of the finite difference: the
+    last 30 ms, where beta steepens as the pole straightens, and 5 ms round the torque knots,
+    where dbeta/dt jumps with dM1/dt."""
+    c = ref.columns
+    t, b, bd = c["time_s"], c["beta_rad"], c["dbeta_radps"]
+    fd = np.gradient(b, t, edge_order=2)
+    near_knot = np.min(np.abs(t[:, None] - PROFILE.time[None, :]), axis=1) < 0.005
+    inner = (t > t[0] + 0.01) & (t < t[-1] - 0.03) & ~near_knot
+    assert np.max(np.abs(bd[inner] - fd[inner])) < 1e-3 * max(1.0, np.max(np.abs(bd[inner])))
+    assert np.max(np.abs(bd)) > 1.0      # the wrist does move

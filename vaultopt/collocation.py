@@ -159,13 +159,15 @@ class Transcription:
         zlb, zub = [P_MIN, 0.0, PHI_MIN], [P_MAX, K_MAX, PHI_MAX]
         Zm = self._var("Z_mesh", (N + 1, 3), zlb, zub, 1.0)
         Zc = self._var("Z_col", (N * d, 3), zlb, zub, 1.0)
+        Wm = self._var("W_mesh", (N + 1, 4), -inf, inf, 1.0)
+        Wc = self._var("W_col", (N * d, 4), -inf, inf, 1.0)
         Mmax = np.array(lim.M_max[:nu])
         U = self._var("U", (N + 1, nu), -Mmax, Mmax, Mmax)
         Pp = self._var("P_pos", (N * d, nu), 0.0, inf, 1000.0)
         Pn = self._var("P_neg", (N * d, nu), 0.0, inf, 1000.0)
         par = ca.vertcat(B, L, sp.inv_axial)
-        self.sym = dict(T=T, B=B, L=L, speed=speed, angle=angle, Xm=Xm, Xc=Xc, Zm=Zm, Zc=Zc, U=U,
-                        Pp=Pp, Pn=Pn)
+        self.sym = dict(T=T, B=B, L=L, speed=speed, angle=angle, Xm=Xm, Xc=Xc, Zm=Zm, Zc=Zc,
+                        Wm=Wm, Wc=Wc, U=U, Pp=Pp, Pn=Pn)
 
         # -- initial state (take-off), consistent with free L / speed / angle
         s0 = m.segments[0]
@@ -179,8 +181,9 @@ class Transcription:
         self._con("takeoff", Xm[0, :].T - xinit, 0.0, 0.0, 1.0, "", 0.0, "take-off state")
 
         # -- model functions (SX inside), each evaluated once for all points with .map
-        xs, zs, us, ps = m.sym.x, m.sym.z, m.sym.u, m.sym.par
-        e = m.expr
+        xs, zs, us, ps, ws = m.sym.x, m.sym.z, m.sym.u, m.sym.par, m.sym.w
+        # the expressions with the elliptic integrals w as symbols: carried as variables
+        e = m.expr_w
         oo = e["outputs"]
         path_names = ["Rn", "max_bending", "chord", "lowest_y", "beta", "pole_angle", "com_x",
                       "com_y", "com_vx", "com_vy", "body_angle", "E_total"]
@@ -196,11 +199,11 @@ class Transcription:
         # which is constant on each interval of the piecewise-linear controls): a polynomial
         # fit through beta at the collocation points misses its steep rise as the pole
         # straightens (psi_top ~ sqrt(L - l))
-        outs = ca.cse([ca.vertcat((xdot_s[:nq] - xs[nq:]) / 5.0, dyn_s / Mg), e["r"], path,
+        rw = ca.vertcat(e["r"], m.w_def)
+        outs = ca.cse([ca.vertcat((xdot_s[:nq] - xs[nq:]) / 5.0, dyn_s / Mg), rw, path,
                        e["betad"]])   # common subexpressions shared: smaller derivatives
-        point_f = ca.Function("point", [xs, xdot_s, zs, us, m.sym.ud, ps], outs)
-        mesh_f = ca.Function("mesh_point", [xs, zs, us, ps], ca.cse([e["r"], path]))
-        self.path_f = ca.Function("path", [xs, zs, us, ps], [path])
+        point_f = ca.Function("point", [xs, xdot_s, zs, ws, us, m.sym.ud, ps], outs)
+        mesh_f = ca.Function("mesh_point", [xs, zs, ws, us, ps], ca.cse([rw, path]))
 
         # -- linear maps of the collocation scheme (numeric matrices)
         nc = N * d
@@ -224,6 +227,7 @@ class Transcription:
         self.t_col = tc_all
         XM, XC = Xm.T, Xc.T            # (nx, N+1), (nx, nc)
         ZM, ZC, UM = Zm.T, Zc.T, U.T
+        WM, WC = Wm.T, Wc.T
         UC = ca.mtimes(UM, self._sp(Iu))
         Sel = np.zeros((N, nc))
         for i in range(N):
@@ -238,8 +242,9 @@ class Transcription:
             Gd[i + 1, i * d:(i + 1) * d] = 1.0
             Gd[i, i * d:(i + 1) * d] = -1.0
         UDC = ca.mtimes(UM, self._sp(Gd)) * ca.repmat(hinv, nu, 1)
-        DYN, RC, PC, BD = point_f.map(nc)(XC, XDOT, ZC, UC, UDC, ca.repmat(par, 1, nc))
-        RM, PM = mesh_f.map(N + 1)(XM, ZM, UM, ca.repmat(par, 1, N + 1))
+        DYN, RWC, PC, BD = point_f.map(nc)(XC, XDOT, ZC, WC, UC, UDC, ca.repmat(par, 1, nc))
+        RWM, PM = mesh_f.map(N + 1)(XM, ZM, WM, UM, ca.repmat(par, 1, N + 1))
+        RC, RM = RWC[:3, :], RWM[:3, :]
         self._con("continuity", cont, 0.0, 0.0, 1.0, "", np.repeat(self.mesh_t[1:], nx),
                   "state continuity")
         self._con("dynamics", DYN, 0.0, 0.0, 1.0, "", np.repeat(tc_all, 2 * nq),
@@ -247,6 +252,9 @@ class Transcription:
         self._con("pole", RC, 0.0, 0.0, 1.0, "", np.repeat(tc_all, 3), "elastica equations")
         self._con("pole_mesh", RM, 0.0, 0.0, 1.0, "", np.repeat(self.mesh_t, 3),
                   "elastica equations")
+        self._con("elliptic", ca.horzcat(RWM[3:, :], RWC[3:, :]), 0.0, 0.0, 1.0, "",
+                  np.repeat(np.concatenate([self.mesh_t, tc_all]), 4),
+                  "elliptic integral values")
 
         # -- path constraints at all mesh and collocation points
         PA = ca.horzcat(PM, PC)
@@ -440,9 +448,41 @@ class Transcription:
         return [t for _, _, t in found[:top]]
 
     # ------------------------------------------------------------------ solving
+    def derivatives(self):
+        """The NLP in SX with its derivative functions, for Ipopt's ``grad_f``/``jac_g``/``hess_lag``.
+
+        The Jacobian is generated block by block (one ``jacobian`` per constraint block,
+        stacked): measured on the reference problem (mesh 12) 0.36 s against 1.1 s for CasADi's
+        Jacobian of the whole g. The Hessian of the Lagrangian is exact.
+        """
+        nlp_f = ca.Function("nlp", [self.w], [self.J, self.g]).expand()
+        x = ca.SX.sym("x", self.w.shape[0])
+        p = ca.SX.sym("p", 0)
+        f, g = nlp_f(x)
+        grad_f = ca.Function("nlp_grad_f", [x, p], [f, ca.gradient(f, x)], ["x", "p"],
+                             ["f", "grad_f_x"])
+        jac = ca.vertcat(*[ca.jacobian(g[b.start:b.start + b.size], x) for b in self._blocks])
+        jac_g = ca.Function("nlp_jac_g", [x, p], [g, jac], ["x", "p"], ["g", "jac_g_x"])
+        lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", self._ng)
+        Lag = lam_f * f
+        for b in self._blocks:
+            sl = slice(b.start, b.start + b.size)
+            Lag += ca.dot(lam_g[sl], g[sl])
+        hess = ca.triu(ca.hessian(Lag, x)[0])
+        hess_lag = ca.Function("nlp_hess_l", [x, p, lam_f, lam_g], [hess],
+                               ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+        return ({"x": x, "f": f, "g": g},
+                {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag})
+
     def solve(self, w0, progress=None, max_iter=3000, tol=1e-8, print_level=0, expand=True):
+        """Ipopt from the scaled start w0. ``expand``: SX with the derivative functions of
+        ``derivatives()``; ``expand=False``: CasADi's own MX derivatives (slower to solve)."""
         nlp = {"x": self.w, "f": self.J, "g": self.g}
-        opts = {"expand": expand, "print_time": False,
+        t0 = _time.perf_counter()
+        extra = {}
+        if expand:
+            nlp, extra = self.derivatives()
+        opts = {"print_time": False, **extra,
                 "ipopt": {"max_iter": max_iter, "tol": tol, "print_level": print_level, "sb": "yes",
                           "linear_solver": "mumps", "mu_strategy": MU_STRATEGY,
                           "acceptable_tol": 1e-6, "acceptable_iter": 10,
@@ -452,7 +492,6 @@ class Transcription:
             cb = _Progress(self, progress)
             opts["iteration_callback"] = cb
             opts["iteration_callback_step"] = 1
-        t0 = _time.perf_counter()
         solver = ca.nlpsol("vault_nlp", "ipopt", nlp, opts)
         t_build = _time.perf_counter() - t0
         t0 = _time.perf_counter()

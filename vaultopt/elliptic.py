@@ -21,6 +21,13 @@ the Jacobian finite at phi = -pi/2 (c = 0, the bottom of the elastica) and conti
 analytically past |phi| = pi/2, where it equals the quasi-periodic extension
 F(phi + pi) = F(phi) + 2 K (checked against scipy.special in tests/test_elliptic.py).
 Accurate to about 1e-14 for |phi| < 3 pi / 2 and |k| <= 0.99 (tests/test_elliptic.py).
+
+For the optimiser the pair (F, D) is also given, with D(phi, k) = (F - E) / k^2 = s^3 R_D / 3
+(DLMF 19.25.5), free of the cancellation of F - E at small k, and the partial derivatives of
+(F, D, K, D(k)) in closed form in terms of the integrals themselves (``fd_partials``, from DLMF
+19.4.2 and 19.4.4 rewritten with D). With them the collocation carries the integrals as algebraic
+variables, and its derivatives never differentiate through the duplication steps more than
+twice (see collocation.py).
 """
 from __future__ import annotations
 
@@ -88,36 +95,72 @@ def carlson_rf_rd(x, y, z, n=N_DUPLICATIONS):
     return _carlson_tail(x, y, z, 0.0, 1.0, n)
 
 
-def _fe_principal(phi, k):
+def _fd_principal(phi, k):
     s, c = ca.sin(phi), ca.cos(phi)
     rf, rd = carlson_legendre(s, c, k)
-    F = s * rf
-    E = F - (k * k) * s * s * s * rd / 3.0
-    return F, E
+    return s * rf, s * s * s * rd / 3.0
 
 
-def ellip_fe(phi, k, KE=None):
-    """Incomplete integrals (F(phi, k), E(phi, k)) of the first and second kind (eq. 4.27-4.28).
+def ellip_fd(phi, k, KD=None):
+    """(F(phi, k), D(phi, k)), D = (F - E) / k^2, without cancellation (DLMF 19.25.5).
 
     Valid for |phi| < 3 pi / 2: beyond |phi| = 3 pi / 4 the reflection F(phi) = 2 K - F(pi - phi)
     (and its mirror for phi < 0) is used, since the Carlson form s R_F(c^2, ...) is 0 * inf at
     phi = pi. Both branches are the same analytic function, so derivatives are continuous; the
-    argument is reflected first so that only one Carlson evaluation is built. ``KE`` may pass
-    precomputed complete integrals (K(k), E(k)).
+    argument is reflected first so that only one Carlson evaluation is built. ``KD`` may pass
+    precomputed complete integrals (K(k), D(k)).
     """
-    K, Ek = ellip_KE(k) if KE is None else KE
+    K, Dc = ellip_KD(k) if KD is None else KD
     hi, lo = phi > 0.75 * ca.pi, phi < -0.75 * ca.pi
     phi_r = ca.if_else(hi, ca.pi - phi, ca.if_else(lo, -ca.pi - phi, phi))
-    F0, E0 = _fe_principal(phi_r, k)
+    F0, D0 = _fd_principal(phi_r, k)
     F = ca.if_else(hi, 2 * K - F0, ca.if_else(lo, -2 * K - F0, F0))
-    E = ca.if_else(hi, 2 * Ek - E0, ca.if_else(lo, -2 * Ek - E0, E0))
-    return F, E
+    D = ca.if_else(hi, 2 * Dc - D0, ca.if_else(lo, -2 * Dc - D0, D0))
+    return F, D
+
+
+def ellip_KD(k):
+    """Complete integrals (K(k), D(k)), D(k) = (K - E(k)) / k^2 = R_D(0, 1 - k^2, 1) / 3."""
+    rf, rd = carlson_rf_rd(0.0 * k, 1.0 - k * k, 1.0 + 0.0 * k)
+    return rf, rd / 3.0
+
+
+def ellip_fe(phi, k, KE=None):
+    """Incomplete integrals (F(phi, k), E(phi, k)) of the first and second kind (eq. 4.27-4.28),
+    |phi| < 3 pi / 2 (see ``ellip_fd``). ``KE`` may pass precomputed (K(k), E(k))."""
+    KD = None if KE is None else (KE[0], (KE[0] - KE[1]) / (k * k))
+    F, D = ellip_fd(phi, k, KD)
+    return F, F - k * k * D
 
 
 def ellip_KE(k):
     """Complete integrals (K(k), E(k))."""
-    rf, rd = carlson_rf_rd(0.0 * k, 1.0 - k * k, 1.0 + 0.0 * k)
-    return rf, rf - (k * k) * rd / 3.0
+    K, Dc = ellip_KD(k)
+    return K, K - k * k * Dc
+
+
+def fd_partials(phi, k, F, D, K, Dc):
+    """Partial derivatives of (F(phi,k), D(phi,k), K(k), D(k)) in closed form, a 4 x 2 matrix
+    [d/dphi, d/dk], given the values of the integrals (valid for every real phi, 0 < k < 1).
+
+    With Delta = sqrt(1 - k^2 sin^2 phi), k'^2 = 1 - k^2 (DLMF 19.4.2, 19.4.4, E = F - k^2 D):
+
+        dF/dphi = 1 / Delta                 dF/dk = k (F - D - s c / Delta) / k'^2
+        dD/dphi = s^2 / Delta               dD/dk = (F - D - s c / Delta) / (k k'^2) - D / k
+        dK/dk = k (K - D(k)) / k'^2         dD(k)/dk = (K - (2 - k^2) D(k)) / (k k'^2)
+
+    dD/dk is O(k), formed from O(1) terms: its relative rounding error is ~1e-16 / k^2, about
+    1e-13 at k = 0.03 (the zero-moment pole at chord 0.999 L).
+    """
+    s, c = ca.sin(phi), ca.cos(phi)
+    dl = ca.sqrt(1.0 - k * k * s * s)
+    kp2 = 1.0 - k * k
+    a = F - D - s * c / dl
+    return ca.vertcat(
+        ca.horzcat(1.0 / dl, k * a / kp2),
+        ca.horzcat(s * s / dl, a / (k * kp2) - D / k),
+        ca.horzcat(0.0, k * (K - Dc) / kp2),
+        ca.horzcat(0.0, (K - (2.0 - k * k) * Dc) / (k * kp2)))
 
 
 def _make_functions():

@@ -21,7 +21,7 @@ import numpy as np
 from .collocation import Spec, Transcription
 from .problem import Problem, TorqueProfile
 from .simulate import PiecewiseLinear, SimOptions, SimResult
-from .pole import PoleProperties
+from .pole import ELLIPTIC_F, PoleProperties
 from . import workflows as wf
 
 
@@ -67,12 +67,15 @@ def guess_from_trajectory(tr: Transcription, cols: dict, torques, T: float) -> n
     zn = ["pole_p_nondim", "pole_k_nondim", "pole_phi_top_rad"]
     Zm = np.array([[interp(n, tt) for n in zn] for tt in tm])
     Zc = np.array([[interp(n, tt) for n in zn] for tt in tc])
+    Wm = np.asarray(ELLIPTIC_F.map(len(tm))(Zm.T)).T
+    Wc = np.asarray(ELLIPTIC_F.map(len(tc))(Zc.T)).T
     prof = torques if torques is not None else PiecewiseLinear([0.0], np.zeros((1, m.nu)))
     U = np.array([prof.value(tt) for tt in tm]).reshape(len(tm), m.nu)
     Mmax = np.asarray(tr.spec.limits.M_max[:m.nu])
     U = np.clip(U, -0.999 * Mmax, 0.999 * Mmax)
     P = np.array([[interp(f"P{j + 1}_W", tt) for j in range(m.nu)] for tt in tc])
-    vals = dict(T=[T], H=T * tr.frac, X_mesh=Xm, X_col=Xc, Z_mesh=Zm, Z_col=Zc, U=U,
+    vals = dict(T=[T], H=T * tr.frac, X_mesh=Xm, X_col=Xc, Z_mesh=Zm, Z_col=Zc, W_mesh=Wm,
+                W_col=Wc, U=U,
                 P_pos=np.maximum(P, 0), P_neg=np.maximum(-P, 0))
     o = tr.spec.opt
     if "stiffness" in o.free:

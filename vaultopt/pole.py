@@ -51,7 +51,7 @@ import numpy as np
 import scipy.special as sps
 from scipy.optimize import brentq
 
-from .elliptic import ellip_fe, ellip_KE
+from .elliptic import ellip_fd, ellip_KD, fd_partials
 
 #: bounds of the pole unknowns used by solvers and the NLP. p = L sqrt(R/B) stays below 2 pi (the
 #: second Euler mode) on the fundamental, stable family: at M = 0 it rises from pi (straight) to
@@ -84,11 +84,30 @@ class PoleProperties:
 
 
 # ----------------------------------------------------------------------------- symbolic core
-def elastica_terms(z, B, L):
-    """Closed-form pieces of the elastica for z = (p, k, phi_t); returns a dict of expressions."""
+def elliptic_values(z):
+    """w = (F(phi_t, k), D(phi_t, k), K(k), D(k)) for z = (p, k, phi_t) (elliptic.ellip_fd)."""
+    K, Dc = ellip_KD(z[1])
+    Ft, Dt = ellip_fd(z[2], z[1], (K, Dc))
+    return ca.vertcat(Ft, Dt, K, Dc)
+
+
+def elliptic_jacobian(z, w):
+    """dw/dz (4 x 3) in closed form from the values w (elliptic.fd_partials; dw/dp = 0)."""
+    P = fd_partials(z[2], z[1], w[0], w[1], w[2], w[3])
+    return ca.horzcat(ca.SX.zeros(4, 1) if isinstance(z, ca.SX) else ca.DM.zeros(4, 1),
+                      P[:, 1], P[:, 0])
+
+
+def elastica_terms(z, B, L, w=None):
+    """Closed-form pieces of the elastica for z = (p, k, phi_t); returns a dict of expressions.
+
+    ``w``: the elliptic integrals (elliptic_values), given as symbols by the collocation, which
+    carries them as algebraic variables; by default computed from z.
+    """
     p, k, ph = z[0], z[1], z[2]
-    K, Ek = ellip_KE(k)
-    Ft, Et = ellip_fe(ph, k, (K, Ek))
+    w = elliptic_values(z) if w is None else w
+    Ft, Dt, K, Dc = w[0], w[1], w[2], w[3]
+    Et, Ek = Ft - k * k * Dt, K - k * k * Dc
     Fs, Es = Ft + K, Et + Ek
     xh = 2.0 * Es - Fs
     yh = 2.0 * k * ca.cos(ph)
@@ -156,6 +175,9 @@ def _build_functions():
 
 
 RESIDUAL_F, OUTPUTS_F, SOLVE_F = _build_functions()
+_zs = ca.SX.sym("z", 3)
+#: z (3, n) -> w (4, n): the elliptic integrals of elliptic_values, numerically (use .map)
+ELLIPTIC_F = ca.Function("elliptic_values", [_zs], [elliptic_values(_zs)], ["z"], ["w"])
 
 
 # ----------------------------------------------------------------------------- numerics

@@ -6,6 +6,11 @@ Variables (ordering used everywhere, opty-style):
 * z = (p, k, phi_t): the pole unknowns (load parameter, modulus, top amplitude), algebraic
 * u = (M1, M2[, M3, ...]) (N m): wrist torque on the pole top, shoulder (and further) joint torques
 * ud = du/dt (N m/s): only needed for the rate of the wrist angle (power of M1)
+* w = (F(phi_t,k), D(phi_t,k), K(k), D(k)): the pole's elliptic integrals (pole.elliptic_values).
+  ``expr_w`` holds the expressions with w as symbols (the collocation carries w as algebraic
+  variables, tied by ``w_def`` = 0); ``expr`` the same expressions with w = elliptic_values(z)
+  substituted (simulator). Derivatives of w enter only through their closed form
+  (pole.elliptic_jacobian), in the wrist rate below.
 * par = (B, L, 1/EA): pole stiffness (N m^2), length (m), axial compliance (1/N), symbolic so the
   optimiser can treat B and L as decision variables
 
@@ -47,6 +52,7 @@ class Symbols:
     u: ca.SX
     ud: ca.SX
     par: ca.SX
+    w: ca.SX
 
     @property
     def x(self):
@@ -65,9 +71,12 @@ class VaultModel:
         self.nu = self.chain.n_seg
         s = Symbols(q=ca.SX.sym("q", self.nq), qd=ca.SX.sym("qd", self.nq),
                     z=ca.SX.sym("z", 3), u=ca.SX.sym("u", self.nu), ud=ca.SX.sym("ud", self.nu),
-                    par=ca.SX.sym("par", 3))
+                    par=ca.SX.sym("par", 3), w=ca.SX.sym("w", 4))
         self.sym = s
-        self.expr = self._expressions(s.q, s.qd, s.z, s.u, s.ud, s.par)
+        self.expr_w = self._expressions(s.q, s.qd, s.z, s.u, s.ud, s.par, s.w)
+        wz = pole_mod.elliptic_values(s.z)
+        self.w_def = s.w - wz
+        self.expr = _substitute(self.expr_w, s.w, wz)
         e = self.expr
         ins, names = [s.x, s.z, s.u, s.par], ["x", "z", "u", "par"]
         #: (x, z, u, par) -> (xdot, r): explicit ODE right-hand side and pole residual
@@ -92,7 +101,7 @@ class VaultModel:
                                      ["x", "z", "u", "ud", "par"], ["y"])
 
     # ---------------------------------------------------------------------------------------
-    def _expressions(self, q, qd, z, u, ud, par):
+    def _expressions(self, q, qd, z, u, ud, par, w):
         ch = self.chain
         B, L, iEA = par[0], par[1], par[2]
         pts = ch.points(q)
@@ -102,7 +111,7 @@ class VaultModel:
         nc = ca.vertcat(-uc[1], uc[0])
         lam = ca.atan2(hands[1], hands[0])
         M1 = u[0]
-        terms = pole_mod.elastica_terms(z, B, L)     # elliptic integrals built once
+        terms = pole_mod.elastica_terms(z, B, L, w)
         r = pole_mod.residuals(z, l, M1, B, L, iEA, terms)
         po = pole_mod.pole_outputs(z, l, M1, B, L, iEA, terms)
         F = po["Rn"] * uc + po["Rt"] * nc
@@ -111,11 +120,14 @@ class VaultModel:
         qdd = ca.solve(Mbar, Q)
         xdot = ca.vertcat(qd, qdd)
 
-        # wrist angle and its rate (implicit function theorem for dz/dt)
+        # wrist angle and its rate (implicit function theorem for dz/dt); total derivatives in z
+        # with dw/dz in closed form
         beta = ca.pi / 2 - (lam + po["psi_top"]) - q[2]
-        rz = ca.jacobian(r, z)
+        wz = pole_mod.elliptic_jacobian(z, w)
+        rz = ca.jacobian(r, z) + ca.mtimes(ca.jacobian(r, w), wz)
         zd = -ca.solve(rz, ca.jtimes(r, q, qd) + ca.jacobian(r, u[0]) * ud[0])
-        betad = ca.jtimes(beta, q, qd) + ca.mtimes(ca.jacobian(beta, z), zd)
+        bz = ca.jacobian(beta, z) + ca.mtimes(ca.jacobian(beta, w), wz)
+        betad = ca.jtimes(beta, q, qd) + ca.mtimes(bz, zd)
 
         com = ch.com(q)
         comd = ca.jtimes(com, q, qd)
@@ -168,6 +180,31 @@ class VaultModel:
             base = "theta" if j == 1 else f"theta{j + 1}"
             names.append(f"{prefix}{base}_{unit}")
         return names
+
+
+def _substitute(tree, sym, value):
+    """The expression tree (dicts / lists of SX) with ``sym`` replaced by ``value`` throughout."""
+    leaves = []
+
+    def collect(t):
+        if isinstance(t, dict):
+            return {k: collect(v) for k, v in t.items()}
+        if isinstance(t, (list, tuple)):
+            return [collect(v) for v in t]
+        leaves.append(t)
+        return len(leaves) - 1
+
+    skeleton = collect(tree)
+    new = ca.substitute(leaves, [sym], [value])
+
+    def rebuild(t):
+        if isinstance(t, dict):
+            return {k: rebuild(v) for k, v in t.items()}
+        if isinstance(t, list):
+            return [rebuild(v) for v in t]
+        return new[t]
+
+    return rebuild(skeleton)
 
 
 def flight(com_x, com_y, com_vx, com_vy, y_arms=None, vy_arms=None,
