@@ -422,6 +422,9 @@ class Transcription:
                 txt = f"{b.words} {val[k]:.4g} {b.unit} < {lo[k]:.4g} {b.unit}{when}"
             if b.name in ("pole", "pole_mesh"):
                 txt = f"no compressive pole solution{when} (elastica residual {viol[k]:.2g})"
+            elif b.name == "elliptic":
+                txt = (f"pole equations not satisfied{when} (elliptic-integral residual "
+                       f"{viol[k]:.2g})")
             elif b.name.startswith("hill"):
                 txt = f"{b.words} by {val[k]:.3g} N m{when}"
             elif equation and b.unit:
