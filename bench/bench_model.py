@@ -78,7 +78,8 @@ def bench_pole(B, L, n, reps):
         return out
 
     def run_raw():
-        # the compiled CasADi call alone (Newton + residual + outputs), no Pole.solve wrapper
+        # the same CasADi function through CasADi's ordinary Python call (converts every
+        # argument to DM), no Pole.solve wrapper; Pole.solve binds numpy buffers instead
         z = p.solve(float(chord[0]), float(moment[0])).z
         par = p.par(0.0, 0.0)
         for k in range(n):
@@ -149,8 +150,8 @@ def main(argv=None):
           f"(min {pb['us_vaultopt_min']:.1f})")
     print(f"    scipy_vault.solve_pole(guess=previous) {pb['us_scipy']:8.1f} us/solve median "
           f"(min {pb['us_scipy_min']:.1f})")
-    print(f"    of which the CasADi call alone (vaultopt.pole.SOLVE_F, z as DM) {pb['us_raw']:8.1f} "
-          "us/solve median")
+    print(f"    the same Newton (vaultopt.pole.SOLVE_F) by CasADi's ordinary call (DM conversion) "
+          f"{pb['us_raw']:8.1f} us/solve median")
     print(f"    ratio scipy / vaultopt            {pb['us_scipy'] / pb['us_vaultopt']:8.2f}x")
     print(f"    target <= {TARGET_POLE_US:.0f} us/solve: "
           f"{'met' if pb['us_vaultopt'] <= TARGET_POLE_US else 'NOT met'}")

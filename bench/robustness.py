@@ -1,6 +1,7 @@
 """Robustness suite of the optimiser: variants of the reference problem, each from its default guess.
 
     python bench/robustness.py [--quick] [--csv bench/robustness_results.csv] [--only NAME ...]
+                               [--free-pole]
 
 Every problem is problems/reijne2016.toml with one or a few changes (fixed list below, in this
 order; ``--quick`` runs the 5 marked Q). Each is optimised by ``vaultopt.optimise`` from its default
@@ -17,6 +18,9 @@ Reported per problem: converged (Ipopt success), verified (re-simulated peak hei
 optimisation.verify_tolerance of the collocation's), heights, outcome of the re-simulation,
 Ipopt status and iterations, wall time, the hand-tuned vault's outcome, plausibility flags and the
 message (violated limits in words) of failures; the totals "N of M converge and verify".
+``--free-pole``: the same problems with the pole chosen by the optimiser as a coach would
+(free = stiffness, length; stiffness 1800-3600 N m^2, length 4.3-5.2 m), written to
+bench/robustness_results_free_pole.csv.
 Written to a CSV (one row per problem) as well: bench/robustness_results.csv for the full suite,
 bench/robustness_results_quick.csv for --quick / --only (so a quick run keeps the full results).
 """
@@ -63,7 +67,8 @@ SUITE = [
 
 CSV_FIELDS = ["name", "changes", "converged", "verified", "height_m", "resim_height_m",
               "difference_cm", "outcome", "status", "iterations", "meshes", "wall_s", "build_s",
-              "solve_s", "hand_outcome", "hand_height_m", "release_time_s", "stiffness_Nm2",
+              "solve_s", "solved", "hand_outcome", "hand_height_m", "release_time_s",
+              "stiffness_Nm2", "length_m",
               "speed_mps", "angle_rad", "mass_kg", "P1_peak_W", "P2_peak_W", "work_fraction",
               "max_abs_dbeta_radps", "flags", "message"]
 
@@ -88,13 +93,19 @@ def variant(base: dict, changes: dict):
     return d
 
 
+FREE_POLE = dict(free=["stiffness", "length"], stiffness_bounds=[1800.0, 3600.0],
+                 length_bounds=[4.3, 5.2])
+
+
 def describe(changes):
     return "; ".join(f"{k}={v}" for k, v in changes.items()) or "none"
 
 
-def run_one(name, changes, base, log, init=None):
+def run_one(name, changes, base, log, init=None, free_pole=False):
     d = variant(base, changes)
     d["name"] = f"reijne2016_{name}"
+    if free_pole:
+        d["optimisation"] = dict(d.get("optimisation", {}), **FREE_POLE)
     problem = problem_from_dict(d, path=str(C.REF))
     hand = wf.simulate_problem(problem)
     t0 = time.perf_counter()
@@ -117,7 +128,8 @@ def run_one(name, changes, base, log, init=None):
                 meshes=" ".join(str(x["mesh_intervals"]) for x in h), wall_s=wall,
                 build_s=sum(x["build_time_s"] for x in h), solve_s=sum(x["solve_time_s"] for x in h),
                 hand_outcome=hand.outcome, hand_height_m=hand.summary["peak_height_m"],
-                release_time_s=res.T, stiffness_Nm2=problem.pole.stiffness,
+                release_time_s=res.T, stiffness_Nm2=res.pole.stiffness,
+                length_m=res.pole.length, solved=st.get("solved", ""),
                 speed_mps=problem.takeoff.speed, angle_rad=problem.takeoff.angle,
                 mass_kg=problem.athlete.mass, P1_peak_W=p["P1_peak_W"], P2_peak_W=p["P2_peak_W"],
                 work_fraction=p["work_fraction"], max_abs_dbeta_radps=p["max_abs_dbeta"],
@@ -142,9 +154,13 @@ def main(argv=None):
                     "(optimise(init=...)) instead of its default guess")
     ap.add_argument("--csv", default=None, help="default bench/robustness_results.csv "
                     "(bench/robustness_results_quick.csv with --quick or --only)")
+    ap.add_argument("--free-pole", action="store_true",
+                    help="let the optimiser choose the pole (stiffness 1800-3600 N m^2, length "
+                    "4.3-5.2 m) in every problem")
     a = ap.parse_args(argv)
     if a.csv is None:
-        a.csv = str(C.BENCH / ("robustness_results_init_reference.csv" if a.init_reference
+        a.csv = str(C.BENCH / ("robustness_results_free_pole.csv" if a.free_pole
+                               else "robustness_results_init_reference.csv" if a.init_reference
                                else "robustness_results_quick.csv" if (a.quick or a.only)
                                else "robustness_results.csv"))
     log = lambda *x: print(*x, flush=True)
@@ -162,7 +178,7 @@ def main(argv=None):
     rows = []
     t_all = time.perf_counter()
     for k, (name, ch) in enumerate(suite):
-        r = run_one(name, ch, base, log, init=init)
+        r = run_one(name, ch, base, log, init=init, free_pole=a.free_pole)
         rows.append(r)
         log(f"[{k + 1:2d}/{len(suite)}] {name:<17} conv {str(r['converged']):<5} ver "
             f"{str(r['verified']):<5} h {fmt(r.get('height_m'), '.4f')} resim "
@@ -174,8 +190,10 @@ def main(argv=None):
     ok = [r for r in rows if r["converged"] and r["verified"]]
     valid = [r for r in ok if r["outcome"] == "valid"]
     log("")
+    infeasible = [r for r in rows if r.get("solved") == "infeasible"]
     log(f"{len(ok)} of {len(rows)} converge and verify ({len(valid)} of them re-simulate as a "
-        f"valid vault); total {time.perf_counter() - t_all:.0f} s")
+        f"valid vault); {len(infeasible)} shown infeasible by the feasibility phase (the "
+        f"closest vault reported); total {time.perf_counter() - t_all:.0f} s")
     bad = [r for r in rows if not (r["converged"] and r["verified"])]
     for r in bad:
         log(f"  FAILED {r['name']}: {r['status']}, {r['outcome']}: {r.get('message', '')}")

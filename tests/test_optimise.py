@@ -130,15 +130,31 @@ def test_warm_start_from_result(problem, result, written):
 
 
 def test_infeasible_problem_reports_violated_limits_in_words():
-    """Shoulder torque capped at 40 N m cannot invert the body: not converged, and the report
-    names what is violated, with numbers and units."""
-    p = coarse(limits={"M2_max": 40.0}, optimisation={"max_iter": 60})
-    r = optimise(p, log=lambda *a: None)
+    """Shoulder torque capped at 40 N m cannot invert the body: not converged; the feasibility
+    phase finds the closest vault, and the report names what it misses, with numbers and units
+    (the limits are stricter than the simulator's own valid-vault criterion, so its
+    re-simulation may still be called valid)."""
+    p = coarse(limits={"M2_max": 40.0})
+    r = optimise(p, log=lambda *a: None, diagnose=False)
     assert not r.converged
+    assert r.stats["solved"] == "infeasible", r.message
     assert r.violations, r.message
+    assert "no vault meets every limit" in r.message
     text = " ".join(r.violations)
-    assert any(u in text for u in (" N m", " rad", " m/s", " J", " L"))
-    assert "not converge" in r.message
+    assert any(u in text for u in (" N m", " rad", " m/s", " J", " L", " m"))
+
+
+def test_feasibility_phase_recovers_a_feasible_problem(problem, result):
+    """On a feasible problem the elastic phase meets every limit (zero slacks), and the solve
+    from its solution converges to the optimum found directly."""
+    from vaultopt.collocation import Transcription
+    from vaultopt.optimise import _feasibility_phase, _spec
+    sim0 = wf.simulate_problem(problem)
+    tr = Transcription(_spec(problem))
+    out, how = _feasibility_phase(problem, None, tr, sim0.columns, problem.torques,
+                                  float(sim0.release_time), None, lambda *a: None)
+    assert how == "recovered" and out["success"]
+    assert float(tr.report_f(out["w"])[0]) == pytest.approx(result.peak_height_m, abs=0.01)
 
 
 def test_free_pole_keeps_the_takeoff_chord_ratio():

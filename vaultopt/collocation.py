@@ -82,6 +82,15 @@ class Spec:
     opt: object                # problem.Optimisation
     release_chord_ratio: float = 0.99
     mesh: np.ndarray | None = None   # interval fractions summing to 1 (None: uniform)
+    elastic: bool = False      # feasibility phase: every limit block gets a slack (see below)
+
+
+#: constraint blocks that are the model and the transcription, never relaxed by ``elastic``
+EQUATIONS = ("takeoff", "mesh", "continuity", "dynamics", "pole", "pole_mesh", "elliptic",
+             "power_split")
+#: weight of a limit's slack in the elastic objective (scaled units); the release chord defines
+#: the release and is the last thing to give up
+ELASTIC_WEIGHTS = {"release_chord": 100.0}
 
 
 class Transcription:
@@ -99,6 +108,7 @@ class Transcription:
         self.tau, self.C, self.D, self.Bq = collocation_matrices(self.d, o.scheme)
         self.mesh_t = np.concatenate([[0.0], np.cumsum(self.frac)])
         self._vars, self._blocks, self._g, self._lbg, self._ubg = [], [], [], [], []
+        self._slacks = []
         self._ng = 0
         self._build()
 
@@ -123,6 +133,21 @@ class Transcription:
         n = expr.shape[0]
         lb = np.full(n, -np.inf) if lb is None else np.broadcast_to(np.asarray(lb, float), (n,))
         ub = np.full(n, np.inf) if ub is None else np.broadcast_to(np.asarray(ub, float), (n,))
+        if self.spec.elastic and name not in EQUATIONS:
+            # one slack per limit block (scaled units): lb - s <= g <= ub + s
+            s = self._var(f"slack_{name}", (1,), 0.0, np.inf, 1.0)[0]
+            self._slacks.append((name, s))
+            if np.any(np.isfinite(ub)):
+                self._add(name, expr - s * scale, np.full(n, -np.inf), ub, scale, unit, times,
+                          words)
+            if np.any(np.isfinite(lb)):
+                self._add(name + "_lower", expr + s * scale, lb, np.full(n, np.inf), scale,
+                          unit, times, words)
+            return
+        self._add(name, expr, lb, ub, scale, unit, times, words)
+
+    def _add(self, name, expr, lb, ub, scale, unit, times, words):
+        n = expr.shape[0]
         self._g.append(expr / scale)
         self._lbg.append(lb / scale)
         self._ubg.append(ub / scale)
@@ -356,6 +381,13 @@ class Transcription:
         # tiny cost on P+ + P- removes the degenerate direction of the power split
         split = 1e-4 * ca.sum2(Wpos + Wneg) / 1000.0
         self.J = J + reg + split
+        if sp.elastic:
+            # feasibility phase (elastic mode, Nocedal & Wright 2006, 18.3 / 19.6): the weighted
+            # sum of the limits' violations, with the objective as a small tie-breaker
+            viol = sum(ELASTIC_WEIGHTS.get(n, 1.0) * s for n, s in self._slacks)
+            self.J = viol + 1e-3 * self.J
+        self.slack_f = ca.Function("slacks", [ca.vertcat(*[v["sym"] for v in self._vars])],
+                                   [ca.vertcat(0.0, *[s for _, s in self._slacks])])
         self.w = ca.vertcat(*[v["sym"] for v in self._vars])
         self.lbw = np.concatenate([v["lb"] / v["scale"] for v in self._vars])
         self.ubw = np.concatenate([v["ub"] / v["scale"] for v in self._vars])
@@ -384,6 +416,11 @@ class Transcription:
                 arr = np.where(np.isfinite(lb) & np.isfinite(ub), 0.5 * (lb + ub), 0.0)
             w[off:off + n] = arr / v["scale"]
         return w
+
+    def slacks(self, w) -> dict:
+        """Elastic mode: each relaxed limit block's slack (scaled units), by block name."""
+        v = np.asarray(self.slack_f(w)).ravel()[1:]
+        return {n: float(x) for (n, _), x in zip(self._slacks, v)}
 
     def unpack(self, w) -> dict:
         w = np.asarray(w, float).ravel()

@@ -16,6 +16,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
 
 from .collocation import Spec, Transcription
@@ -90,11 +91,50 @@ def guess_from_trajectory(tr: Transcription, cols: dict, torques, T: float) -> n
     return tr.pack(vals)
 
 
-def _spec(problem: Problem, mesh=None) -> Spec:
+def _spec(problem: Problem, mesh=None, elastic=False) -> Spec:
     return Spec(model=wf.model_for(problem), stiffness=problem.pole.stiffness,
                 length=problem.pole.length, inv_axial=problem.pole.inv_axial,
                 x0=wf.takeoff_state(problem), limits=problem.limits, opt=problem.optimisation,
-                release_chord_ratio=problem.simulation.release_chord_ratio, mesh=mesh)
+                release_chord_ratio=problem.simulation.release_chord_ratio, mesh=mesh,
+                elastic=elastic)
+
+
+#: an elastic solution whose largest slack (scaled units) is below this meets every limit
+FEASIBLE_SLACK = 1e-6
+
+
+def _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress, log):
+    """After a failed solve: the elastic problem (every limit with a slack, least weighted
+    violation; collocation.ELASTIC_WEIGHTS), from the same guess.
+
+    Returns (out, how): how = "recovered" if the elastic solution meets every limit and the
+    original problem, solved again from it, converges ("out" is that solve); "infeasible" if
+    the least violation found is not zero ("out" is the elastic solution, mapped onto ``tr``);
+    None if the elastic solve fails too.
+    """
+    el = Transcription(_spec(problem, mesh, elastic=True))
+    o = problem.optimisation
+    oe = el.solve(guess_from_trajectory(el, cols, prof0, T0), progress=progress,
+                  max_iter=o.max_iter, tol=o.tol)
+    if not oe["success"]:
+        log(f"feasibility phase: Ipopt {oe['status']} after {oe['iterations']} iterations")
+        return None, None
+    sl = el.slacks(oe["w"])
+    worst = max(sl.values(), default=0.0)
+    w_tr = tr.pack(el.unpack(oe["w"]))
+    if worst <= FEASIBLE_SLACK:
+        log(f"feasibility phase: every limit met after {oe['iterations']} iterations; "
+            "solving again from there")
+        out = tr.solve(w_tr, progress=progress, max_iter=o.max_iter, tol=o.tol)
+        out["iterations"] += oe["iterations"]
+        out["t_build_s"] += oe["t_build_s"]
+        out["t_solve_s"] += oe["t_solve_s"]
+        return out, ("recovered" if out["success"] else None)
+    log(f"feasibility phase: no vault meets every limit (largest slack {worst:.3g})")
+    g = np.asarray(ca.Function("g", [tr.w], [tr.g])(w_tr)).ravel()
+    viol = float(np.max(np.maximum(0, np.maximum(tr.lbg - g, g - tr.ubg)))) if g.size else 0.0
+    return dict(oe, w=w_tr, success=False, status="Infeasible (least-violation vault)",
+                constraint_violation=viol), "infeasible"
 
 
 def _profile_from(tr: Transcription, sol: dict) -> tuple:
@@ -125,6 +165,17 @@ def _refine_mesh(tr: Transcription, sol: dict, sim: SimResult, n_split: int) -> 
     for i, f in enumerate(tr.frac):
         frac += [f / 2, f / 2] if i in worst else [f]
     return np.array(frac)
+
+
+def _verified(diff, sim: SimResult, success: bool, tol: float) -> bool:
+    """The re-simulation verifies a solution if the heights agree within ``tol`` and, for a
+    converged solution (which meets every limit), the re-simulated vault is valid too: a
+    collocation error can leave the pole short of straight at T, or the peak a little outside the
+    bar zone, with the heights still close. For a least-violation (infeasible) solution only the
+    heights and a straight pole at T are asked."""
+    if not diff <= tol:
+        return False
+    return sim.outcome == "valid" if success else sim.outcome != "no_release"
 
 
 def _check_release_chord(sim: SimResult, ratio: float, tol: float = 1e-3) -> None:
@@ -186,6 +237,7 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
         log(f"initial guess: previous result (release {T0:.3f} s)")
     T0 = float(np.clip(T0, o.T_min, o.T_max))
     mesh = None
+    stalled = False
     history = []
     w0 = None
     last = None
@@ -194,6 +246,14 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
         if w0 is None:
             w0 = guess_from_trajectory(tr, cols, prof0, T0)
         out = tr.solve(w0, progress=progress, max_iter=o.max_iter, tol=o.tol)
+        how = "direct"
+        if not out["success"]:
+            log(f"mesh {tr.N} intervals: Ipopt {out['status']} after {out['iterations']} "
+                "iterations; trying a feasibility phase")
+            fo, fhow = _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress, log)
+            if fhow is not None:
+                fo["iterations"] += out["iterations"]
+                out, how = fo, fhow
         sol = tr.unpack(out["w"])
         T, prof = _profile_from(tr, sol)
         pole = PoleProperties(float(sol["B"][0]), float(sol["L"][0]), problem.pole.axial_stiffness)
@@ -210,14 +270,21 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
         rh = sim.summary["peak_height_m"]
         diff = abs(ph - rh) if np.isfinite(rh) else float("inf")
         history.append(dict(mesh_intervals=tr.N, iterations=out["iterations"],
-                            status=out["status"], peak_height_m=ph,
+                            status=out["status"], solved=how, peak_height_m=ph,
                             resimulated_peak_height_m=rh, difference_m=diff,
                             solve_time_s=out["t_solve_s"], build_time_s=out["t_build_s"]))
         log(f"mesh {tr.N} intervals: Ipopt {out['status']} after {out['iterations']} iterations "
             f"({out['t_solve_s']:.2f} s); height {ph:.4f} m, re-simulated {rh:.4f} m "
             f"(difference {diff * 100:.2f} cm)")
-        last = (tr, out, sol, T, prof, pole, x0, sim, ph, px)
-        if not out["success"] or diff <= o.verify_tolerance:
+        last = (tr, out, sol, T, prof, pole, x0, sim, ph, px, how)
+        if not out["success"] or _verified(diff, sim, True, o.verify_tolerance):
+            break
+        if (len(history) >= 2 and diff <= o.verify_tolerance
+                and history[-2]["difference_m"] <= o.verify_tolerance):
+            # heights agree but the re-simulated vault is not valid, on two meshes: the mesh
+            # is not the cause (measured: an unstable trajectory, the re-simulation drifting
+            # the same with 12 to 41 intervals); more intervals would only cost time
+            stalled = True
             break
         if attempt < o.max_refinements:
             # split the worst half of the intervals (splitting only a few was measured not
@@ -227,23 +294,32 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
             w0 = None
             cols = _solution_columns(tr, sol)
             prof0, T0 = prof, T
-    tr, out, sol, T, prof, pole, x0, sim, ph, px = last
+    tr, out, sol, T, prof, pole, x0, sim, ph, px, how = last
     rh = sim.summary["peak_height_m"]
-    verified = np.isfinite(rh) and abs(ph - rh) <= o.verify_tolerance
+    verified = _verified(abs(ph - rh), sim, out["success"], o.verify_tolerance)
     converged = out["success"]
     viol = [] if converged else tr.violations(out["w"])
     msg = []
-    if not converged:
+    if how == "infeasible":
+        msg.append("no vault meets every limit: the closest found (least weighted violation of "
+                   "the limits, the model's equations exact) misses")
+        msg += viol
+    elif not converged:
         msg.append(f"Ipopt did not converge ({out['status']})")
         msg += viol
     if converged and not verified:
-        msg.append(f"re-simulation differs from the collocation solution by "
-                   f"{abs(ph - rh) * 100:.1f} cm (> {o.verify_tolerance * 100:.1f} cm) after "
-                   f"{len(history) - 1} refinements")
+        why = (f"its height differs from the collocation solution's by {abs(ph - rh) * 100:.1f} cm"
+               f" (> {o.verify_tolerance * 100:.1f} cm)" if not abs(ph - rh) <= o.verify_tolerance
+               else f"the re-simulated vault is {sim.outcome}, the collocation's valid")
+        msg.append(f"the re-simulation does not verify the solution: {why}, after "
+                   f"{len(history) - 1} refinements"
+                   + ("; refining stopped, as the heights agree and a finer mesh did not "
+                      "change the re-simulated outcome: the motion is very sensitive to small "
+                      "differences" if stalled else ""))
     if sim.outcome != "valid":
         msg.append(f"re-simulated vault: {sim.outcome} ({sim.reason})")
-    diagnosis = _diagnose(problem, cols, prof0, T0, progress) if not converged and diagnose \
-        else None
+    diagnosis = (_diagnose(problem, cols, prof0, T0, progress)
+                 if not converged and diagnose and how == "infeasible" else None)
     if diagnosis:
         msg.append(diagnosis)
     stats = dict(iterations=sum(h["iterations"] for h in history), status=out["status"],
@@ -251,7 +327,7 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
                  constraint_violation=out["constraint_violation"], mesh_intervals=tr.N,
                  degree=tr.d, scheme=problem.optimisation.scheme,
                  n_variables=out["n_variables"], n_constraints=out["n_constraints"],
-                 verified=bool(verified), history=history)
+                 verified=bool(verified), solved=how, history=history)
     return OptimiseResult(converged=converged, status=out["status"], message="; ".join(msg),
                           profile=prof, pole=pole, x0=x0, T=T, peak_height_m=ph, peak_x_m=px,
                           sim=sim, stats=stats, violations=viol,
