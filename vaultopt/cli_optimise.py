@@ -32,8 +32,13 @@ def cmd_optimise(a) -> int:
     res = optimise(prob, init=init, progress=progress, log=say)
     wf.write_optimisation(prob, res, out, force=a.force, argv=sys.argv)
     s = res.sim.summary
-    state = "converged" if res.converged else "NOT CONVERGED"
-    print(f"{state} ({res.status}); optimal peak CoM height {res.peak_height_m:.3f} m "
+    if res.converged:
+        state, what = "converged", "optimal peak CoM height"
+    elif res.stats.get("solved") == "infeasible":
+        state, what = "NO VAULT MEETS EVERY LIMIT", "closest vault: peak CoM height"
+    else:
+        state, what = "NOT CONVERGED", "last iterate: peak CoM height"
+    print(f"{state} ({res.status}); {what} {res.peak_height_m:.3f} m "
           f"(re-simulated {s['peak_height_m']:.3f} m) at x = {res.peak_x_m:+.3f} m, "
           f"release {res.T:.3f} s, {s['decathlon_points']} decathlon points")
     print(f"work: wrist {s['W1_pos_J']:.0f} J, shoulder {s['W2_pos_J']:.0f} J positive; "

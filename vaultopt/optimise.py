@@ -273,7 +273,7 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
                             status=out["status"], solved=how, peak_height_m=ph,
                             resimulated_peak_height_m=rh, difference_m=diff,
                             solve_time_s=out["t_solve_s"], build_time_s=out["t_build_s"]))
-        log(f"mesh {tr.N} intervals: Ipopt {out['status']} after {out['iterations']} iterations "
+        log(f"mesh {tr.N} intervals: {out['status']} after {out['iterations']} iterations "
             f"({out['t_solve_s']:.2f} s); height {ph:.4f} m, re-simulated {rh:.4f} m "
             f"(difference {diff * 100:.2f} cm)")
         last = (tr, out, sol, T, prof, pole, x0, sim, ph, px, how)
