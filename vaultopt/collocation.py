@@ -7,14 +7,21 @@ Lagrange polynomials of degree d through Radau IIA (default) or Gauss-Legendre p
 
     xdot_j = (1/h) sum_k C[k, j] x_k          (derivative of the state polynomial)
     xdot_j[:nq] = qd_j
-    T'MT(q_j) xdot_j[nq:] - Q(x_j, z_j, u_j) = 0
-    r_pole(z_j; l(q_j), M1_j, B, L) = 0     (elastica residuals: no inner Newton solve)
+    T'MT(q_j) xdot_j[nq:] - Q(x_j, z_j, W_j, u_j) = 0
+    r_pole(z_j, W_j; l(q_j), M1_j, B, L) = 0  (elastica residuals: no inner Newton solve)
+    W_j - elliptic_values(z_j) = 0            (the pole's elliptic integrals, as variables)
 
-Decision vector w (in this order, each block scaled to order one):
-    T (s); free design parameters (B N m^2, L m, take-off speed m/s, angle rad);
-    X_mesh (N+1, nx); X_col (N, d, nx); Z_mesh (N+1, 3); Z_col (N, d, 3);
+Decision vector ``self.w`` (in this order, each block scaled to order one):
+    T (s); H (N interval lengths, tied to T); free design parameters (B N m^2, L m, take-off
+    speed m/s, angle rad); X_mesh (N+1, nx); X_col (N, d, nx); Z_mesh (N+1, 3); Z_col (N, d, 3);
+    W_mesh (N+1, 4); W_col (N, d, 4) (F, D of the top amplitude, K, D(k); pole.elliptic_values);
     U (N+1, nu) torques at the mesh points, piecewise linear in between (the exported profile);
-    P+ and P- (N, d, nu): positive and negative parts of the joint powers (for positive work).
+    P+ and P- (N, d, nu): positive and negative parts of the joint powers (for positive work);
+    in elastic mode (Spec.elastic) one slack per limit block, after the variables it relaxes.
+
+With W as variables, every expression of the NLP is elementary in (x, z, W, u) except the four
+Carlson forms of ``W_j - elliptic_values(z_j)``; the wrist rate (implicit-function theorem)
+uses the closed-form dW/dz. See ``derivatives`` for what this does to the NLP's build time.
 
 Every constraint block is registered with a name, unit and the times it applies at, so that a
 violation can be said in words ("shoulder torque 612 N m > 600 N m at t = 0.42 s").
@@ -382,13 +389,14 @@ class Transcription:
         split = 1e-4 * ca.sum2(Wpos + Wneg) / 1000.0
         self.J = J + reg + split
         if sp.elastic:
-            # feasibility phase (elastic mode, Nocedal & Wright 2006, 18.3 / 19.6): the weighted
-            # sum of the limits' violations, with the objective as a small tie-breaker
+            # feasibility phase: the weighted l1 sum of the limits' violations (exact penalty,
+            # Nocedal & Wright 2006, 17.2; "elastic mode" as in SNOPT, Gill, Murray & Saunders,
+            # SIAM Review 47, 2005), with the objective as a small tie-breaker
             viol = sum(ELASTIC_WEIGHTS.get(n, 1.0) * s for n, s in self._slacks)
             self.J = viol + 1e-3 * self.J
-        self.slack_f = ca.Function("slacks", [ca.vertcat(*[v["sym"] for v in self._vars])],
-                                   [ca.vertcat(0.0, *[s for _, s in self._slacks])])
         self.w = ca.vertcat(*[v["sym"] for v in self._vars])
+        self.slack_f = ca.Function("slacks", [self.w],
+                                   [ca.vertcat(0.0, *[s for _, s in self._slacks])])
         self.lbw = np.concatenate([v["lb"] / v["scale"] for v in self._vars])
         self.ubw = np.concatenate([v["ub"] / v["scale"] for v in self._vars])
         self.g = ca.vertcat(*self._g)
