@@ -168,3 +168,17 @@ def test_wrist_rate_is_the_time_derivative_of_the_wrist_angle(ref):
     inner = (t > t[0] + 0.01) & (t < t[-1] - 0.03) & ~near_knot
     assert np.max(np.abs(bd[inner] - fd[inner])) < 1e-3 * max(1.0, np.max(np.abs(bd[inner])))
     assert np.max(np.abs(bd)) > 1.0      # the wrist does move
+
+
+def test_propagate_matches_the_simulated_trajectory(sim, ref):
+    """Simulator.propagate (one collocation interval's local error in optimise.py) from a sample
+    of the trajectory reaches the trajectory's later state, across a torque knot."""
+    c = ref.columns
+    names = ["x1_m", "y1_m", "phi_rad", "theta_rad", "vx1_mps", "vy1_mps", "dphi_radps",
+             "dtheta_radps"]
+    i, j = 100, 200          # 0.2 s and 0.4 s: the knot at 0.3 s lies between
+    x = np.array([c[n][i] for n in names])
+    z = np.array([c[n][i] for n in ("pole_p_nondim", "pole_k_nondim", "pole_phi_top_rad")])
+    xe, ze = sim.propagate(POLE, x, z, c["time_s"][i], c["time_s"][j], PROFILE)
+    assert np.max(np.abs(xe - np.array([c[n][j] for n in names]))) < 1e-7
+    assert np.all(np.isfinite(ze))

@@ -147,20 +147,28 @@ def _x0_from(tr: Transcription, sol: dict) -> np.ndarray:
     return np.asarray(sol["X_mesh"][0], float)
 
 
-def _refine_mesh(tr: Transcription, sol: dict, sim: SimResult, n_split: int) -> np.ndarray:
-    """Split the intervals whose end-state error against the re-simulation is largest."""
+def _refine_mesh(tr: Transcription, sol: dict, problem: Problem, pole: PoleProperties,
+                 prof: TorqueProfile, n_split: int) -> np.ndarray:
+    """Split the ``n_split`` intervals with the largest local error.
+
+    The local error of interval i: the forward integrator started from the collocation state at
+    its start, over the interval alone, against the collocation state at its end (scaled: 1 m,
+    0.3 rad, 3 m/s or rad/s). Measured against the error growth along the whole re-simulation
+    (used before): on an unstable vault the accumulated error grows most in the last intervals,
+    wherever it came from, and refining those did not help (heavy_fast_stiff with the pole free:
+    12 -> 18 -> 27 -> 41 intervals, the height difference stayed 4.5 mm and the pole short of
+    straight at T), whereas 24 uniform intervals verify.
+    """
     T = float(sol["T"][0])
-    names = _state_names(tr.m)
-    t = sim.columns["time_s"]
     scale = np.array([1.0, 1.0] + [0.3] * (tr.m.nq - 2) + [3.0] * tr.m.nq)
+    simr = wf.simulator_for(problem)
     err = np.zeros(tr.N)
     for i in range(tr.N):
-        te = min(tr.mesh_t[i + 1] * T, t[-1])
-        xs = np.array([np.interp(te, t, sim.columns[n]) for n in names])
-        err[i] = np.max(np.abs(sol["X_mesh"][i + 1] - xs) / scale)
-    # errors accumulate: use the increase over each interval
-    inc = np.maximum(np.diff(np.concatenate([[0.0], err])), 0.0) + 1e-12 * err
-    worst = set(np.argsort(-inc)[:n_split].tolist())
+        out = simr.propagate(pole, sol["X_mesh"][i], sol["Z_mesh"][i], tr.mesh_t[i] * T,
+                             tr.mesh_t[i + 1] * T, prof)
+        err[i] = (np.inf if out is None
+                  else np.max(np.abs(sol["X_mesh"][i + 1] - out[0]) / scale))
+    worst = set(np.argsort(-err)[:n_split].tolist())
     frac = []
     for i, f in enumerate(tr.frac):
         frac += [f / 2, f / 2] if i in worst else [f]
@@ -289,7 +297,7 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
         if attempt < o.max_refinements:
             # split the worst half of the intervals (splitting only a few was measured not
             # to converge: the optimum moves with the mesh and the error with it)
-            mesh = _refine_mesh(tr, sol, sim, max(2, (tr.N + 1) // 2))
+            mesh = _refine_mesh(tr, sol, problem, pole, prof, max(2, (tr.N + 1) // 2))
             # warm start on the refined mesh from the current solution (as a trajectory)
             w0 = None
             cols = _solution_columns(tr, sol)

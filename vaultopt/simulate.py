@@ -163,6 +163,21 @@ class Simulator:
             return self._run_rk4(polesolver, pole, x0, sol0.z, prof, par, opt)
         return self._run_idas(pole, x0, sol0.z, prof, par, opt)
 
+    def propagate(self, pole: PoleProperties, x, z, t0: float, t1: float, torques):
+        """State (x, z) at t1 from (x, z) at t0 under ``torques`` (piecewise linear), by IDAS
+        (split at the torque knots in between), or None if the integration fails. No events:
+        for the local error of one collocation interval (optimise.py)."""
+        prof = as_profile(torques, self.model.nu)
+        par = np.array([pole.stiffness, pole.length, pole.inv_axial])
+        x, z = np.asarray(x, float), np.asarray(z, float)
+        edges = [t0] + [t for t in prof.time if t0 < t < t1] + [t1]
+        for a, b in zip(edges[:-1], edges[1:]):
+            seg = self._integrate(x, z, a, b - a, prof, par, 1)
+            if seg is None:
+                return None
+            x, z = seg[1][:, -1], seg[2][:, -1]
+        return x, z
+
     def _chord(self, x):
         """Chord (m) from the pin to the hands."""
         return self._chord_rates(x)[0]
