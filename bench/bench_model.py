@@ -21,6 +21,8 @@ IDAS integrators lazily, one per distinct output-grid size).
 from __future__ import annotations
 
 import argparse
+import os
+import tempfile
 import math
 
 import numpy as np
@@ -107,8 +109,21 @@ def bench_vault(problem, runs):
     model = VaultModel(segs)
     sim, t_ctor = timed(Simulator, model, s.rtol, s.atol)
     r0, t_first = timed(sim.run, problem.pole, x0, prof, opts)
-    tv = repeat(lambda: sim.run(problem.pole, x0, prof, opts), runs)
-    r = sim.run(problem.pole, x0, prof, opts)
+    # compiled integrators (vaultopt.compiled): first with an empty cache (compiles), then a
+    # fresh Simulator with the cache warm (loads)
+    with tempfile.TemporaryDirectory() as cache:
+        old = os.environ.get("VAULTOPT_CACHE")
+        os.environ["VAULTOPT_CACHE"] = cache
+        try:
+            csim = Simulator(model, s.rtol, s.atol, compiled=True)
+            rc0, t_compile = timed(csim.run, problem.pole, x0, prof, opts)
+            csim = Simulator(model, s.rtol, s.atol, compiled=True)
+            rc, t_load = timed(csim.run, problem.pole, x0, prof, opts)
+        finally:
+            if old is None:
+                del os.environ["VAULTOPT_CACHE"]
+            else:
+                os.environ["VAULTOPT_CACHE"] = old
 
     B, L = problem.pole.stiffness, problem.pole.length
     tk = [float(t) for t in prof.time]
@@ -117,9 +132,21 @@ def bench_vault(problem, runs):
     args = dict(rtol=s.rtol, atol=s.atol, B=B, L=L, x0=tuple(float(v) for v in x0),
                 t_max=s.t_max, output_rate=s.output_rate)
     rs, t_first_sp = timed(sv.simulate, tk, M1, M2, **args)
-    ts = repeat(lambda: sv.simulate(tk, M1, M2, **args), runs)
+    # interleaved, so that a change in the machine's speed hits all three alike
+    tv, tc, ts = [], [], []
+    for _ in range(runs):
+        tv.append(timed(sim.run, problem.pole, x0, prof, opts)[1])
+        tc.append(timed(csim.run, problem.pole, x0, prof, opts)[1])
+        ts.append(timed(sv.simulate, tk, M1, M2, **args)[1])
+    r = sim.run(problem.pole, x0, prof, opts)
+    rc = csim.run(problem.pole, x0, prof, opts)
     return dict(runs=runs, ms_vaultopt=1e3 * med(tv), ms_scipy=1e3 * med(ts),
                 ms_vaultopt_min=1e3 * min(tv), ms_scipy_min=1e3 * min(ts),
+                ms_compiled=1e3 * med(tc), ms_compiled_min=1e3 * min(tc),
+                compiled_active=csim.compiled, compiled_error=csim.compiled_error,
+                compile_first_run_s=t_compile, compiled_load_first_run_s=t_load,
+                compiled_peak_diff_m=abs(rc.summary["peak_height_m"] - r.summary["peak_height_m"]),
+                compiled_samples=len(rc.columns["time_s"]),
                 model_build_s=t_model, simulator_ctor_s=t_ctor, first_run_s=t_first,
                 first_run_scipy_s=t_first_sp,
                 outcome=r.outcome, reason=r.reason,
@@ -169,11 +196,19 @@ def main(argv=None):
     print(f"    scipy_vault.simulate (DOP853)      {vb['ms_scipy']:8.1f} ms/vault "
           f"(min {vb['ms_scipy_min']:.1f}), {vb['samples_scipy']} output samples, "
           f"{vb['scipy_nfev']} RHS calls, {vb['scipy_pole_solves']} pole solves")
-    print(f"    ratio scipy / vaultopt             {vb['ms_scipy'] / vb['ms_vaultopt']:8.2f}x")
-    print(f"    target <= {TARGET_VAULT_MS:.0f} ms/vault: "
-          f"{'met' if vb['ms_vaultopt'] <= TARGET_VAULT_MS else 'NOT met'}; thesis MATLAB "
-          f"{MATLAB_VAULT_S:.0f} s/vault = {MATLAB_VAULT_S * 1e3 / vb['ms_vaultopt']:.0f}x slower "
-          "than vaultopt")
+    print(f"    vaultopt Simulator(compiled=True)  {vb['ms_compiled']:8.1f} ms/vault "
+          f"(min {vb['ms_compiled_min']:.1f}), {vb['compiled_samples']} output samples"
+          + ("" if vb["compiled_active"] else f" [NOT compiled: {vb['compiled_error']}]"))
+    print(f"    ratio scipy / vaultopt             {vb['ms_scipy'] / vb['ms_vaultopt']:8.2f}x "
+          f"(compiled {vb['ms_scipy'] / vb['ms_compiled']:.2f}x)")
+    best = min(vb["ms_vaultopt"], vb["ms_compiled"])
+    print(f"    target <= {TARGET_VAULT_MS:.0f} ms/vault: default "
+          f"{'met' if vb['ms_vaultopt'] <= TARGET_VAULT_MS else 'NOT met'}, compiled "
+          f"{'met' if vb['ms_compiled'] <= TARGET_VAULT_MS else 'NOT met'}; thesis MATLAB "
+          f"{MATLAB_VAULT_S:.0f} s/vault = {MATLAB_VAULT_S * 1e3 / best:.0f}x slower")
+    print(f"    compiled: same vault to {vb['compiled_peak_diff_m']:.1e} m in peak height; first "
+          f"run with an empty cache (compiles) {vb['compile_first_run_s']:.2f} s, a fresh "
+          f"Simulator with the cache warm {vb['compiled_load_first_run_s'] * 1e3:.0f} ms")
     print(f"    vault: outcome {vb['outcome']} ({vb['reason']})")
     print(f"    release {vb['release_vaultopt']:.9f} s vs {vb['release_scipy']:.9f} s, peak "
           f"{vb['peak_vaultopt']:.9f} m vs {vb['peak_scipy']:.9f} m "

@@ -224,6 +224,7 @@ CASES = [
     ("release-time", "simulation.release_time", 3.0, "simulation.release_time", "must be <= simulation.t_max (2.5) (got 3.0)"),
     ("rk4-step", "simulation.rk4_step", 0.0, "simulation.rk4_step", "must be > 0 (got 0.0)"),
     ("rtol", "simulation.rtol", -1e-9, "simulation.rtol", "must be > 0"),
+    ("compiled", "simulation.compiled", "yes", "simulation.compiled", "must be true or false (got string 'yes')"),
     ("M1-max", "limits.M1_max", 0.0, "limits.M1_max", "must be > 0 (got 0.0)"),
     ("hill", "limits.M2_omega0", 0.0, "limits.M2_omega0", "must be > 0 (got 0.0)"),
     ("Rn-min", "limits.Rn_min", -1.0, "limits.Rn_min", "must be >= 0 (got -1.0)"),

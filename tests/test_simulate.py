@@ -182,3 +182,34 @@ def test_propagate_matches_the_simulated_trajectory(sim, ref):
     xe, ze = sim.propagate(POLE, x, z, c["time_s"][i], c["time_s"][j], PROFILE)
     assert np.max(np.abs(xe - np.array([c[n][j] for n in names]))) < 1e-7
     assert np.all(np.isfinite(ze))
+
+
+def test_compiled_integrators_give_the_same_vault(model, ref, tmp_path, monkeypatch):
+    """Simulator(compiled=True) (IDAS with machine-code functions, vaultopt.compiled) gives the
+    same vault as the interpreted default; a second Simulator loads the cached integrators."""
+    monkeypatch.setenv("VAULTOPT_CACHE", str(tmp_path))
+    s1 = Simulator(model, rtol=1e-10, atol=1e-10, compiled=True)
+    r = s1.run(POLE, X0, PROFILE, SimOptions())
+    assert s1.compiled, s1.compiled_error
+    cached = sorted(p.name for p in tmp_path.iterdir())
+    assert cached and all(n.startswith("idas-") and n.endswith(".casadi") for n in cached)
+    assert r.outcome == ref.outcome
+    assert abs(r.summary["peak_height_m"] - ref.summary["peak_height_m"]) < 1e-8
+    assert abs(r.release_time - ref.release_time) < 1e-9
+    assert r.summary["energy_balance_max_abs_J"] < 1e-4
+    s2 = Simulator(model, rtol=1e-10, atol=1e-10, compiled=True)
+    r2 = s2.run(POLE, X0, PROFILE, SimOptions())
+    assert s2.compiled and sorted(p.name for p in tmp_path.iterdir()) == cached
+    assert r2.summary["peak_height_m"] == r.summary["peak_height_m"]
+
+
+def test_compiled_falls_back_with_the_reason(model, ref, tmp_path, monkeypatch):
+    """With an unusable cache directory the simulator says why and runs interpreted, with the
+    same result."""
+    blocker = tmp_path / "not_a_directory"
+    blocker.write_text("")
+    monkeypatch.setenv("VAULTOPT_CACHE", str(blocker))
+    s = Simulator(model, rtol=1e-10, atol=1e-10, compiled=True)
+    r = s.run(POLE, X0, PROFILE, SimOptions())
+    assert not s.compiled and s.compiled_error
+    assert r.summary["peak_height_m"] == pytest.approx(ref.summary["peak_height_m"], abs=1e-12)

@@ -63,6 +63,7 @@ SIMULATION_DEFAULTS: dict[str, Any] = {
     "rtol": 1e-10,                 # -, idas relative tolerance
     "atol": 1e-10,                 # -, idas absolute tolerance
     "output_rate": 500.0,          # Hz, output samples per second
+    "compiled": False,             # idas with compiled functions (compiled.py), cached on disk
 }
 
 #: [limits] of the optimiser. Per-joint keys (M<k>_max, dM<k>_max, M<k>_omega0) exist for
@@ -315,7 +316,8 @@ class TorqueProfile:
 @dataclass(frozen=True)
 class Simulation:
     """[simulation]: release_chord_ratio (-), release_time (s or None), t_max (s), method,
-    rk4_step (s), rtol, atol (-), output_rate (Hz). See docs/problem-format.md."""
+    rk4_step (s), rtol, atol (-), output_rate (Hz), compiled (bool). See
+    docs/problem-format.md."""
 
     release_chord_ratio: float = SIMULATION_DEFAULTS["release_chord_ratio"]
     release_time: float | None = SIMULATION_DEFAULTS["release_time"]
@@ -325,6 +327,7 @@ class Simulation:
     rtol: float = SIMULATION_DEFAULTS["rtol"]
     atol: float = SIMULATION_DEFAULTS["atol"]
     output_rate: float = SIMULATION_DEFAULTS["output_rate"]
+    compiled: bool = SIMULATION_DEFAULTS["compiled"]
 
 
 @dataclass(frozen=True)
@@ -546,6 +549,14 @@ class _Table:
             raise _Bad(self.k(name), "must not be empty")
         return v
 
+    def boolean(self, name, default=_REQUIRED):
+        present, v = self._get(name, default)
+        if not present:
+            return v
+        if not isinstance(v, (bool, np.bool_)):
+            raise _Bad(self.k(name), f"must be true or false (got {_describe(v)})")
+        return bool(v)
+
     def choice(self, name, options, default=_REQUIRED):
         v = self.string(name, default)
         if v not in options:
@@ -716,6 +727,7 @@ def _parse_simulation(d) -> Simulation:
         rtol=t.number("rtol", D["rtol"], gt=0),
         atol=t.number("atol", D["atol"], gt=0),
         output_rate=t.number("output_rate", D["output_rate"], gt=0),
+        compiled=t.boolean("compiled", D["compiled"]),
     )
     if s.release_time is not None and s.release_time > s.t_max:
         raise _Bad("simulation.release_time",

@@ -27,8 +27,8 @@ def _model(segments):
 
 
 @lru_cache(maxsize=8)
-def _simulator(segments, rtol, atol):
-    return Simulator(_model(segments), rtol=rtol, atol=atol)
+def _simulator(segments, rtol, atol, compiled=False):
+    return Simulator(_model(segments), rtol=rtol, atol=atol, compiled=compiled)
 
 
 def model_for(problem: Problem) -> VaultModel:
@@ -37,7 +37,7 @@ def model_for(problem: Problem) -> VaultModel:
 
 def simulator_for(problem: Problem) -> Simulator:
     s = problem.simulation
-    return _simulator(tuple(problem.athlete.segments), s.rtol, s.atol)
+    return _simulator(tuple(problem.athlete.segments), s.rtol, s.atol, s.compiled)
 
 
 def sim_options(problem: Problem) -> SimOptions:
