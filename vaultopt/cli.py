@@ -40,6 +40,8 @@ def _fmt_summary(s: dict) -> str:
     lines.append(f"work: wrist {s['W1_net_J']:.0f} J net / {s['W1_pos_J']:.0f} J positive, "
                  f"shoulder {s['W2_net_J']:.0f} J net / {s['W2_pos_J']:.0f} J positive; "
                  f"energy balance error {s['energy_balance_max_abs_J']:.2e} J")
+    if "compiled unavailable" in s.get("integrator", ""):
+        lines.append(f"note: {s['integrator']}")
     return "\n".join(lines)
 
 

@@ -184,7 +184,11 @@ class Simulator:
                                 0.0, False, pole, opt)
         if opt.method == "rk4":
             return self._run_rk4(polesolver, pole, x0, sol0.z, prof, par, opt)
-        return self._run_idas(pole, x0, sol0.z, prof, par, opt)
+        res = self._run_idas(pole, x0, sol0.z, prof, par, opt)
+        res.summary["integrator"] = ("idas, compiled" if self.compiled else
+                                     f"idas (compiled unavailable: {self.compiled_error})"
+                                     if self.compiled_error else "idas")
+        return res
 
     def propagate(self, pole: PoleProperties, x, z, t0: float, t1: float, torques):
         """State (x, z) at t1 from (x, z) at t0 under ``torques`` (piecewise linear), by IDAS
