@@ -289,9 +289,10 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
             break
         if (len(history) >= 2 and diff <= o.verify_tolerance
                 and history[-2]["difference_m"] <= o.verify_tolerance):
-            # heights agree but the re-simulated vault is not valid, on two meshes: the mesh
-            # is not the cause (measured: an unstable trajectory, the re-simulation drifting
-            # the same with 12 to 41 intervals); more intervals would only cost time
+            # heights agree but the re-simulated vault is still not valid on a second mesh:
+            # stop rather than refine on (a safety stop: with the refinement by accumulated
+            # drift used before, heavy_fast_stiff went 12 -> 41 intervals without verifying;
+            # by local error it verifies on the first refined mesh)
             stalled = True
             break
         if attempt < o.max_refinements:
