@@ -6,6 +6,8 @@ Jacobian mapping of the pole force, the elastica's forces and its strain energy,
 angle used for the work of M1 are all mutually consistent (none of them is derived from another).
 """
 
+import shutil
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -187,6 +189,8 @@ def test_propagate_matches_the_simulated_trajectory(sim, ref):
 def test_compiled_integrators_give_the_same_vault(model, ref, tmp_path, monkeypatch):
     """Simulator(compiled=True) (IDAS with machine-code functions, vaultopt.compiled) gives the
     same vault as the interpreted default; a second Simulator loads the cached integrators."""
+    if shutil.which("gcc") is None:
+        pytest.skip("no C compiler (gcc) on this machine: the compiled mode falls back")
     monkeypatch.setenv("VAULTOPT_CACHE", str(tmp_path))
     s1 = Simulator(model, rtol=1e-10, atol=1e-10, compiled=True)
     r = s1.run(POLE, X0, PROFILE, SimOptions())
