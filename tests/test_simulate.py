@@ -188,14 +188,18 @@ def test_propagate_matches_the_simulated_trajectory(sim, ref):
 
 def test_compiled_integrators_give_the_same_vault(model, ref, tmp_path, monkeypatch):
     """Simulator(compiled=True) (IDAS with machine-code functions, vaultopt.compiled) gives the
-    same vault as the interpreted default; a second Simulator loads the cached integrators."""
+    same vault as the interpreted default; a second Simulator loads the cached integrators; no
+    jit file is left in the working directory."""
     if shutil.which("gcc") is None:
         pytest.skip("no C compiler (gcc) on this machine: the compiled mode falls back")
-    monkeypatch.setenv("VAULTOPT_CACHE", str(tmp_path))
+    cache, work = tmp_path / "cache", tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)                      # CasADi's jit writes into the working directory
+    monkeypatch.setenv("VAULTOPT_CACHE", str(cache))
     s1 = Simulator(model, rtol=1e-10, atol=1e-10, compiled=True)
     r = s1.run(POLE, X0, PROFILE, SimOptions())
     assert s1.compiled, s1.compiled_error
-    cached = sorted(p.name for p in tmp_path.iterdir())
+    cached = sorted(p.name for p in cache.iterdir())
     assert cached and all(n.startswith("idas-") and n.endswith(".casadi") for n in cached)
     assert r.outcome == ref.outcome
     assert abs(r.summary["peak_height_m"] - ref.summary["peak_height_m"]) < 1e-8
@@ -203,8 +207,9 @@ def test_compiled_integrators_give_the_same_vault(model, ref, tmp_path, monkeypa
     assert r.summary["energy_balance_max_abs_J"] < 1e-4
     s2 = Simulator(model, rtol=1e-10, atol=1e-10, compiled=True)
     r2 = s2.run(POLE, X0, PROFILE, SimOptions())
-    assert s2.compiled and sorted(p.name for p in tmp_path.iterdir()) == cached
+    assert s2.compiled and sorted(p.name for p in cache.iterdir()) == cached
     assert r2.summary["peak_height_m"] == r.summary["peak_height_m"]
+    assert list(work.iterdir()) == []            # nothing left behind, compiling or loading
 
 
 def test_compiled_falls_back_with_the_reason(model, ref, tmp_path, monkeypatch):

@@ -19,6 +19,7 @@ interpreted integrator, which gives the same results.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import tempfile
@@ -29,7 +30,10 @@ import numpy as np
 
 JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_cleanup": False,
                "jit_options": {"flags": ["-O1"], "cleanup": False}, "jit_serialize": "embed"}
-# (the build directory is removed by ``integrator`` itself)
+# CasADi writes its jit files (also an empty one on every load) into the working directory and,
+# with cleanup, removes them only when the function is destroyed: ``integrator`` builds and
+# loads inside a private temporary directory and removes it itself (the loaded library stays
+# mapped), so nothing is left in the user's directory.
 
 last_error = ""
 
@@ -52,6 +56,17 @@ def _key(dae: dict, grid: np.ndarray, opts: dict) -> str:
     return h.hexdigest()[:32]
 
 
+@contextlib.contextmanager
+def _in_temp_dir():
+    cwd = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="vaultopt-jit-") as d:
+        os.chdir(d)
+        try:
+            yield d
+        finally:
+            os.chdir(cwd)
+
+
 def integrator(name: str, dae: dict, grid, opts: dict):
     """A compiled IDAS integrator over ``grid`` (loaded from the cache, or built and cached),
     or None if it cannot be had (see ``last_error``)."""
@@ -60,25 +75,21 @@ def integrator(name: str, dae: dict, grid, opts: dict):
         path = cache_dir() / f"idas-{_key(dae, grid, opts)}.casadi"
         if path.exists():
             try:
-                return ca.Function.load(str(path))
+                with _in_temp_dir():
+                    return ca.Function.load(str(path))
             except RuntimeError:
                 pass                       # unreadable (other CasADi build?): rebuild
         path.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory() as build:
-            cwd = os.getcwd()
-            os.chdir(build)                # jit writes its C and library here
+        with _in_temp_dir():
+            f = ca.integrator(name, "idas", dae, 0.0, grid, {**opts, **JIT_OPTIONS})
+            fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+            os.close(fd)
             try:
-                f = ca.integrator(name, "idas", dae, 0.0, grid, {**opts, **JIT_OPTIONS})
-                fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
-                os.close(fd)
-                try:
-                    f.save(tmp)            # embeds the compiled library
-                    os.replace(tmp, path)
-                finally:
-                    if os.path.exists(tmp):
-                        os.remove(tmp)
+                f.save(tmp)                # embeds the compiled library
+                os.replace(tmp, path)
             finally:
-                os.chdir(cwd)
+                if os.path.exists(tmp):
+                    os.remove(tmp)
         return f
     except (RuntimeError, OSError) as e:
         last_error = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
