@@ -403,6 +403,7 @@ class Transcription:
         self.lbg = np.concatenate(self._lbg)
         self.ubg = np.concatenate(self._ubg)
         self.report_f = ca.Function("report", [self.w], [peak_h, peak_x, Wpos, Wneg, T])
+        self.g_f = ca.Function("g", [self.w], [self.g])
 
     # ------------------------------------------------------------------ packing
     def _offsets(self):
@@ -444,8 +445,7 @@ class Transcription:
     # ------------------------------------------------------------------ diagnostics
     def violations(self, w, top=5):
         """Largest constraint violations at w, in words, largest first."""
-        gf = ca.Function("g", [self.w], [self.g])
-        g = np.asarray(gf(w)).ravel()
+        g = np.asarray(self.g_f(w)).ravel()
         Tval = float(self.unpack(w)["T"][0])
         found = []
         for b in self._blocks:
@@ -522,14 +522,16 @@ class Transcription:
         return ({"x": x, "f": f, "g": g},
                 {"grad_f": grad_f, "jac_g": jac_g, "hess_lag": hess_lag})
 
-    def solve(self, w0, progress=None, max_iter=3000, tol=1e-8, print_level=0, expand=True):
-        """Ipopt from the scaled start w0. ``expand``: SX with the derivative functions of
-        ``derivatives()``; ``expand=False``: CasADi's own MX derivatives (slower to solve)."""
-        nlp = {"x": self.w, "f": self.J, "g": self.g}
+    def max_violation(self, w) -> float:
+        """Largest constraint violation at w (scaled units, as Ipopt sees it)."""
+        g = np.asarray(self.g_f(w)).ravel()
+        return float(np.max(np.maximum(0, np.maximum(self.lbg - g, g - self.ubg)))) if g.size \
+            else 0.0
+
+    def solve(self, w0, progress=None, max_iter=3000, tol=1e-8, print_level=0):
+        """Ipopt from the scaled start w0, with the derivative functions of ``derivatives()``."""
         t0 = _time.perf_counter()
-        extra = {}
-        if expand:
-            nlp, extra = self.derivatives()
+        nlp, extra = self.derivatives()
         opts = {"print_time": False, **extra,
                 "ipopt": {"max_iter": max_iter, "tol": tol, "print_level": print_level, "sb": "yes",
                           "linear_solver": "mumps", "mu_strategy": MU_STRATEGY,
@@ -547,8 +549,7 @@ class Transcription:
         t_solve = _time.perf_counter() - t0
         st = solver.stats()
         w = np.asarray(sol["x"]).ravel()
-        g = np.asarray(sol["g"]).ravel()
-        viol = float(np.max(np.maximum(0, np.maximum(self.lbg - g, g - self.ubg)))) if g.size else 0
+        viol = self.max_violation(w)
         return dict(w=w, f=float(sol["f"]), success=bool(st["success"]),
                     status=st["return_status"], iterations=int(st["iter_count"]),
                     t_build_s=t_build, t_solve_s=t_solve, constraint_violation=viol,

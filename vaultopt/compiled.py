@@ -14,7 +14,7 @@ model never loads a stale integrator.
 Cache directory: ``$VAULTOPT_CACHE``, else ``$XDG_CACHE_HOME/vaultopt``, else
 ``~/.cache/vaultopt``. Files are written to a temporary name and renamed, so concurrent runs
 never read a partial file. Anything that goes wrong (no compiler, unwritable cache) makes
-``integrator`` return None with the reason in ``last_error``: the caller falls back to the
+``integrator`` return (None, the reason): the caller falls back to the
 interpreted integrator, which gives the same results.
 """
 from __future__ import annotations
@@ -34,8 +34,6 @@ JIT_OPTIONS = {"jit": True, "compiler": "shell", "jit_cleanup": False,
 # with cleanup, removes them only when the function is destroyed: ``integrator`` builds and
 # loads inside a private temporary directory and removes it itself (the loaded library stays
 # mapped), so nothing is left in the user's directory.
-
-last_error = ""
 
 
 def cache_dir() -> Path:
@@ -68,15 +66,14 @@ def _in_temp_dir():
 
 
 def integrator(name: str, dae: dict, grid, opts: dict):
-    """A compiled IDAS integrator over ``grid`` (loaded from the cache, or built and cached),
-    or None if it cannot be had (see ``last_error``)."""
-    global last_error
+    """(integrator, "") with a compiled IDAS integrator over ``grid`` (loaded from the cache,
+    or built and cached), or (None, the reason in words) if it cannot be had."""
     try:
         path = cache_dir() / f"idas-{_key(dae, grid, opts)}.casadi"
         if path.exists():
             try:
                 with _in_temp_dir():
-                    return ca.Function.load(str(path))
+                    return ca.Function.load(str(path)), ""
             except RuntimeError:
                 pass                       # unreadable (other CasADi build?): rebuild
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -90,7 +87,6 @@ def integrator(name: str, dae: dict, grid, opts: dict):
             finally:
                 if os.path.exists(tmp):
                     os.remove(tmp)
-        return f
+        return f, ""
     except (RuntimeError, OSError) as e:
-        last_error = str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__
-        return None
+        return None, (str(e).strip().splitlines()[-1] if str(e).strip() else type(e).__name__)

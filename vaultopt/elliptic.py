@@ -125,11 +125,10 @@ def ellip_KD(k):
     return rf, rd / 3.0
 
 
-def ellip_fe(phi, k, KE=None):
+def ellip_fe(phi, k):
     """Incomplete integrals (F(phi, k), E(phi, k)) of the first and second kind (eq. 4.27-4.28),
-    |phi| < 3 pi / 2 (see ``ellip_fd``). ``KE`` may pass precomputed (K(k), E(k))."""
-    KD = None if KE is None else (KE[0], (KE[0] - KE[1]) / (k * k))
-    F, D = ellip_fd(phi, k, KD)
+    |phi| < 3 pi / 2 (see ``ellip_fd``)."""
+    F, D = ellip_fd(phi, k)
     return F, F - k * k * D
 
 
@@ -149,8 +148,9 @@ def fd_partials(phi, k, F, D, K, Dc):
         dD/dphi = s^2 / Delta               dD/dk = (F - D - s c / Delta) / (k k'^2) - D / k
         dK/dk = k (K - D(k)) / k'^2         dD(k)/dk = (K - (2 - k^2) D(k)) / (k k'^2)
 
-    dD/dk is O(k), formed from O(1) terms: its relative rounding error is ~1e-16 / k^2, about
-    1e-13 at k = 0.03 (the zero-moment pole at chord 0.999 L).
+    dD/dk is O(k), formed from O(1) terms: measured against algorithmic derivatives through the
+    duplication steps, its error is 1.3e-12 of its largest value at k = 0.03 (the zero-moment
+    pole at chord 0.999 L), 1e-13 at k = 0.1, 1e-14 at k = 0.3.
     """
     s, c = ca.sin(phi), ca.cos(phi)
     dl = ca.sqrt(1.0 - k * k * s * s)

@@ -16,7 +16,6 @@ import math
 import time
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from .collocation import Spec, Transcription
@@ -131,10 +130,8 @@ def _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress, log):
         out["t_solve_s"] += oe["t_solve_s"]
         return out, ("recovered" if out["success"] else None)
     log(f"feasibility phase: no vault meets every limit (largest slack {worst:.3g})")
-    g = np.asarray(ca.Function("g", [tr.w], [tr.g])(w_tr)).ravel()
-    viol = float(np.max(np.maximum(0, np.maximum(tr.lbg - g, g - tr.ubg)))) if g.size else 0.0
     return dict(oe, w=w_tr, success=False, status="Infeasible (least-violation vault)",
-                constraint_violation=viol), "infeasible"
+                constraint_violation=tr.max_violation(w_tr)), "infeasible"
 
 
 def _profile_from(tr: Transcription, sol: dict) -> tuple:

@@ -115,8 +115,9 @@ class Simulator:
     COMPILED_SIZES = (1, 4, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 
     def __init__(self, model: VaultModel, rtol=1e-10, atol=1e-10, compiled=False):
-        """``compiled``: IDAS with machine-code functions (compiled.py; ~30 % faster per vault,
-        the same results; about 0.5 s per integrator the first time on a machine, then cached)."""
+        """``compiled``: IDAS with machine-code functions (compiled.py; about 35-40 % less time per
+        vault, the same results; about 0.5 s per integrator the first time on a machine, then
+        cached)."""
         self.model = model
         self.rtol, self.atol = rtol, atol
         self.compiled = compiled
@@ -158,9 +159,9 @@ class Simulator:
                     "disable_internal_warnings": True}
             f = None
             if self.compiled:
-                f = compiled_mod.integrator("vault_idas", self._dae, grid, opts)
+                f, why = compiled_mod.integrator("vault_idas", self._dae, grid, opts)
                 if f is None:   # same results without: fall back, and say why once
-                    self.compiled, self.compiled_error = False, compiled_mod.last_error
+                    self.compiled, self.compiled_error = False, why
             if f is None:
                 f = ca.integrator("vault_idas", "idas", self._dae, 0.0, grid, opts)
             self._integrators[n_out] = f
