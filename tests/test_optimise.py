@@ -263,3 +263,19 @@ def test_nlp_derivatives_equal_casadi_own(problem):
     assert np.max(np.abs(J - Jr)) < 1e-9 * max(1.0, np.max(np.abs(Jr)))
     assert np.max(np.abs(H - Hr)) < 1e-9 * max(1.0, np.max(np.abs(Hr)))
     assert np.count_nonzero(H) > 0 and np.count_nonzero(J) > 0
+
+
+def test_verification_asks_a_valid_resimulation():
+    """A converged solution verifies only if its re-simulated vault is valid as well as close in
+    height; a least-violation solution only needs the heights and a straight pole at T."""
+    from types import SimpleNamespace
+    from vaultopt.optimise import _verified
+    ok, short = SimpleNamespace(outcome="valid"), SimpleNamespace(outcome="no_release")
+    outside = SimpleNamespace(outcome="peak_outside_bar_zone")
+    assert _verified(0.002, ok, True, 0.01)
+    assert not _verified(0.02, ok, True, 0.01)
+    assert not _verified(0.002, short, True, 0.01)
+    assert not _verified(0.002, outside, True, 0.01)
+    assert _verified(0.002, outside, False, 0.01)
+    assert not _verified(0.002, short, False, 0.01)
+    assert not _verified(float("nan"), ok, True, 0.01)
