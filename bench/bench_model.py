@@ -2,7 +2,7 @@
 
     python bench/bench_model.py [--reps 7] [--solves 2000] [--runs 7]
 
-(a) Pole: ``vaultopt.pole.Pole.solve(chord, moment, z0=previous.z)`` (CasADi Newton, one call
+(a) Pole: ``vaultopt.model.pole.PoleSolver.solve(chord, moment, z0=previous.z)`` (CasADi Newton, one call
     from Python) against ``bench/scipy_vault.solve_pole(l, M1, guess=previous z)``
     (``scipy.optimize.root``, hybr, analytic Jacobian), on the same sequence of slowly varying
     (chord, moment): chord/L = 0.85 + 0.08 cos(2 pi i / n), M = 150 sin(2 pi i / n) N m, i.e.
@@ -31,11 +31,10 @@ import _common as C  # noqa: F401  (puts the repo root on sys.path)
 from _common import med, repeat, timed
 
 import scipy_vault as sv
-from vaultopt import pole as vpole
-from vaultopt import workflows as wf
+from vaultopt.model import pole as vpole
 from vaultopt.problem import load_problem
-from vaultopt.simulate import Simulator
-from vaultopt.vault import VaultModel
+from vaultopt.solve.simulate import Simulator
+from vaultopt.model.vault import VaultModel
 
 TARGET_POLE_US = 50.0
 TARGET_VAULT_MS = 30.0
@@ -55,13 +54,13 @@ def bench_pole(B, L, n, reps):
 
     # first-call costs
     _, t_build = timed(vpole._build_functions)
-    p = vpole.Pole(props)
+    p = vpole.PoleSolver(props)
     sol, t_first = timed(p.solve, float(chord[0]), float(moment[0]))
     assert sol.ok, sol.message
     _, t_first_sp = timed(sv.solve_pole, float(chord[0]), float(moment[0]), B, L)
 
     def run_vaultopt():
-        pp = vpole.Pole(props)
+        pp = vpole.PoleSolver(props)
         s = pp.solve(float(chord[0]), float(moment[0]))
         z = s.z
         out = np.empty(n)
@@ -102,8 +101,8 @@ def bench_pole(B, L, n, reps):
 def bench_vault(problem, runs):
     segs = tuple(problem.athlete.segments)
     s = problem.simulation
-    opts = wf.sim_options(problem)
-    x0 = wf.takeoff_state(problem)
+    opts = problem.simulation
+    x0 = problem.takeoff_state
     prof = problem.torques
     _, t_model = timed(VaultModel, segs)
     model = VaultModel(segs)

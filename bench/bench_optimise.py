@@ -34,8 +34,8 @@ import _common as C
 from _common import med, repeat, timed
 
 import scipy_vault as sv
-from vaultopt import workflows as wf
-from vaultopt.optimise import optimise
+from vaultopt.solve import workflows as wf
+from vaultopt.solve.optimise import optimise
 from vaultopt.problem import load_problem, problem_from_dict
 
 TARGET_WALL_S = 3.0
@@ -104,7 +104,7 @@ def plausibility(res, problem):
 def run_optimise(problem, label, repeats, log):
     runs = []
     for k in range(repeats):
-        res, wall_outer = timed(optimise, problem, log=lambda *a: None)
+        res, wall_outer = timed(optimise, problem)
         st = res.stats
         h = st["history"]
         runs.append(dict(wall_s=st["wall_time_s"], wall_outer_s=wall_outer,
@@ -168,7 +168,7 @@ def main(argv=None):
 
     # -- (a) SciPy single-vault simulation (the unit)
     prof = problem.torques
-    x0 = tuple(float(v) for v in wf.takeoff_state(problem))
+    x0 = tuple(float(v) for v in problem.takeoff_state)
     tk, M1, M2 = list(prof.time), list(prof.M[:, 0]), list(prof.M[:, 1])
     sargs = dict(rtol=problem.simulation.rtol, atol=problem.simulation.atol,
                  B=problem.pole.stiffness, L=problem.pole.length, x0=x0)

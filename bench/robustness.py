@@ -34,8 +34,8 @@ import time
 import _common as C
 from bench_optimise import plausibility
 
-from vaultopt import workflows as wf
-from vaultopt.optimise import optimise
+from vaultopt.solve import workflows as wf
+from vaultopt.solve.optimise import optimise
 from vaultopt.problem import load_problem, problem_from_dict
 
 #: (name, quick?, changes): changes = dict(mass_arms=f, mass_body=f, speed=m/s, angle=rad shift,
@@ -110,7 +110,7 @@ def run_one(name, changes, base, log, init=None, free_pole=False):
     hand = wf.simulate_problem(problem)
     t0 = time.perf_counter()
     try:
-        res = optimise(problem, init=init, log=lambda *a: None)
+        res = optimise(problem, init=init)
     except Exception as e:  # report, do not stop the suite
         return dict(name=name, changes=describe(changes), converged=False, verified=False,
                     outcome="exception", status=type(e).__name__, message=str(e),
@@ -171,7 +171,7 @@ def main(argv=None):
     log(f"robustness suite: {len(suite)} problems derived from {C.REF.name}")
     init = None
     if a.init_reference:
-        ref = optimise(load_problem(C.REF), log=lambda *x: None)
+        ref = optimise(load_problem(C.REF))
         init = (ref.sim.columns, ref.profile, ref.T)
         log(f"initial guess of every problem: the reference optimum ({ref.peak_height_m:.4f} m, "
             f"release {ref.T:.3f} s)")

@@ -38,15 +38,17 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from vaultopt import workflows as wf
+from vaultopt.solve import workflows as wf
 from vaultopt.problem import TorqueProfile
-from vaultopt.simulate import SimOptions, Simulator
-from vaultopt.vault import GROUND_Y
+import dataclasses
+
+from vaultopt.model.constants import G, GROUND_Y
+from vaultopt.solve.simulate import Simulator
 
 BAR_MARGIN = 0.01
 FEAS_TOL = 1e-4     # scaled units (1e-4 rad, 1e-4 s, 0.1 N, 0.01 J ...)
 FD_STEP = 1e-5      # in the scaled variables (T in s, U / M_max)
-G = 9.81
+
 
 
 def best_within(trace, tols=(1e-4, 1e-3, 1e-2)):
@@ -76,9 +78,10 @@ class Shooting:
         self.N = int(intervals or o.mesh_intervals)
         s = problem.simulation
         self.sim = Simulator(self.m, rtol=s.rtol, atol=s.atol)
-        base = wf.sim_options(problem)
-        self.opts = SimOptions(**{**base.__dict__, "t_max": max(base.t_max, 1.5 * o.T_max)})
-        self.x0 = wf.takeoff_state(problem)
+        base = problem.simulation
+        self.opts = dataclasses.replace(base, t_max=max(base.t_max, 1.5 * o.T_max))
+        self.bar = wf.bar_zone(problem)
+        self.x0 = problem.takeoff_state
         self.Mmax = np.asarray(lim.M_max[:self.nu], float)
         self.dMmax = np.asarray(lim.dM_max[:self.nu], float)
         self.s_grid = np.linspace(0.0, 1.0, 4 * self.N + 1)
@@ -122,7 +125,7 @@ class Shooting:
             if self.n_sims >= self.max_sims:
                 raise Budget(f"simulation cap {self.max_sims} reached")
         self.n_sims += 1
-        return self.sim.run(self.p.pole, self.x0, self.profile(v), self.opts)
+        return self.sim.run(self.p.pole, self.x0, self.profile(v), self.opts, self.bar)
 
     def evaluate(self, v):
         """(peak height, constraint vector g >= 0 (scaled; equality entry first), sim)."""

@@ -19,13 +19,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vaultopt import compare as cmp
-from vaultopt import export as ex
-from vaultopt import report as rp
+from vaultopt.reporting import compare as cmp
+from vaultopt.reporting import runs as rn
+from vaultopt.reporting import export as ex
+from vaultopt.reporting import report as rp
 from vaultopt.cli import main
 from vaultopt.problem import TorqueProfile, load_problem, problem_from_dict
-from vaultopt.results import ResultError, load_result, write_result_dir
-from vaultopt.workflows import simulate_problem, write_simulation
+from vaultopt.results.store import ResultError, load_result, write_result_dir
+from vaultopt.results.writing import write_simulation
+from vaultopt.solve.workflows import simulate_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "problems" / "reijne2016.toml"
@@ -67,7 +69,7 @@ def res(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def runs(res):
-    return {n: cmp.load_run(res / n) for n in ("hand", "alt", "opt")}
+    return {n: rn.load_run(res / n) for n in ("hand", "alt", "opt")}
 
 
 # ============================================================================ loading
@@ -90,16 +92,16 @@ def test_load_runs_of_both_kinds(res, runs):
 
 def test_refuses_what_is_not_a_result(res, tmp_path):
     with pytest.raises(ResultError, match="not a vaultopt result directory"):
-        cmp.load_run(tmp_path)
+        rn.load_run(tmp_path)
     with pytest.raises(ResultError, match="not a directory"):
-        cmp.load_run(tmp_path / "missing")
+        rn.load_run(tmp_path / "missing")
     (tmp_path / "x.csv").write_text("a,b\n")
     with pytest.raises(ResultError, match="not a result directory or a problem file"):
-        cmp.load_run(tmp_path / "x.csv")
+        rn.load_run(tmp_path / "x.csv")
 
 
 def test_problem_file_is_simulated_on_the_fly(res, runs):
-    r = cmp.load_run(res / "reijne2016.toml")
+    r = rn.load_run(res / "reijne2016.toml")
     assert r.kind == "problem" and r.label == "reijne2016"
     assert r.peak_height_m == pytest.approx(runs["hand"].peak_height_m, abs=1e-9)
 
@@ -167,7 +169,7 @@ def test_compare_command_writes_table_and_figures(res, tmp_path, capsys):
     assert meta["kind"] == "compare" and len(meta["inputs"]) == 3
     # a compare output is not an input
     with pytest.raises(ResultError, match="output of 'vaultopt compare'"):
-        cmp.load_run(out)
+        rn.load_run(out)
 
 
 def test_compare_refuses_to_overwrite(res, tmp_path, capsys):
@@ -319,7 +321,7 @@ def test_export_of_the_hand_tuned_result_itself(res, tmp_path, capsys, runs):
 # ============================================================================ atomic writes
 SLOW_WRITER = r"""
 import os, sys, time
-import vaultopt.results as R
+import vaultopt.results.store as R
 real = os.fsync
 def slow_fsync(fd):
     real(fd)

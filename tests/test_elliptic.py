@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import scipy.special as sps
 
-from vaultopt.elliptic import (ELLIP_FE, ELLIP_KE, carlson_legendre, ellip_fd, ellip_fe, ellip_KD,
+from vaultopt.model.elliptic import (ELLIP_FE, ELLIP_KE, carlson_legendre, ellip_fd, ellip_fe, ellip_KD,
                                ellip_KE, fd_partials)
 
 PI = math.pi

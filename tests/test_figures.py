@@ -11,8 +11,8 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from vaultopt import compare as cmp
-from vaultopt import figures as fg
+from vaultopt.reporting import runs as rn
+from vaultopt.reporting import figures as fg
 from vaultopt.problem import TorqueProfile, load_problem
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,8 +23,8 @@ ALT = TorqueProfile([0.0, 0.3, 0.6, 1.0], [[0, 0], [100, 200], [100, 300], [0, 1
 @pytest.fixture(scope="module")
 def runs():
     prob = load_problem(SHIPPED)
-    return [cmp.run_from_problem(prob, label="alt", torques=ALT),
-            cmp.run_from_problem(prob, label="hand")]
+    return [rn.run_from_problem(prob, label="alt", torques=ALT),
+            rn.run_from_problem(prob, label="hand")]
 
 
 def _pixels(png: bytes) -> np.ndarray:

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vaultopt import workflows as wf
-from vaultopt.optimise import optimise
+from vaultopt.solve import workflows as wf
+from vaultopt.solve.optimise import optimise
 from vaultopt.problem import load_problem, load_torques_csv, problem_from_dict
-from vaultopt.results import load_result
+from vaultopt.results import init_from_result, load_result, write_optimisation
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = ROOT / "problems" / "reijne2016.toml"
@@ -34,13 +34,13 @@ def problem():
 
 @pytest.fixture(scope="module")
 def result(problem):
-    return optimise(problem, log=lambda *a: None)
+    return optimise(problem)
 
 
 @pytest.fixture(scope="module")
 def written(problem, result, tmp_path_factory):
     out = tmp_path_factory.mktemp("opt") / "reijne2016"
-    wf.write_optimisation(problem, result, out)
+    write_optimisation(problem, result, out)
     return out
 
 
@@ -122,8 +122,8 @@ def test_solution_files_and_replay(problem, result, written, tmp_path):
 
 
 def test_warm_start_from_result(problem, result, written):
-    init = wf.init_from_result(written, problem)
-    again = optimise(problem, init=init, log=lambda *a: None)
+    init = init_from_result(written, problem)
+    again = optimise(problem, init=init)
     assert again.converged
     assert again.stats["iterations"] < result.stats["iterations"]
     assert again.peak_height_m == pytest.approx(result.peak_height_m, abs=5e-3)
@@ -135,7 +135,7 @@ def test_infeasible_problem_reports_violated_limits_in_words():
     (the limits are stricter than the simulator's own valid-vault criterion, so its
     re-simulation may still be called valid)."""
     p = coarse(limits={"M2_max": 40.0})
-    r = optimise(p, log=lambda *a: None, diagnose=False)
+    r = optimise(p, diagnose=False)
     assert not r.converged
     assert r.stats["solved"] == "infeasible", r.message
     assert r.violations, r.message
@@ -147,12 +147,12 @@ def test_infeasible_problem_reports_violated_limits_in_words():
 def test_feasibility_phase_recovers_a_feasible_problem(problem, result):
     """On a feasible problem the elastic phase meets every limit (zero slacks), and the solve
     from its solution converges to the optimum found directly."""
-    from vaultopt.collocation import Transcription
-    from vaultopt.optimise import _feasibility_phase, _spec
+    from vaultopt.solve.collocation import Transcription
+    from vaultopt.solve.optimise import _feasibility_phase, _spec
     sim0 = wf.simulate_problem(problem)
     tr = Transcription(_spec(problem))
     out, how = _feasibility_phase(problem, None, tr, sim0.columns, problem.torques,
-                                  float(sim0.release_time), None, lambda *a: None)
+                                  float(sim0.release_time), None)
     assert how == "recovered" and out["success"]
     assert float(tr.report_f(out["w"])[0]) == pytest.approx(result.peak_height_m, abs=0.01)
 
@@ -162,7 +162,7 @@ def test_free_pole_keeps_the_takeoff_chord_ratio():
     that the initial chord ratio is the file's (posture, height and velocity unchanged)."""
     p = coarse(optimisation={"free": ["stiffness", "length"],
                              "stiffness_bounds": [2000.0, 3000.0], "length_bounds": [4.3, 5.0]})
-    r = optimise(p, log=lambda *a: None)
+    r = optimise(p)
     assert r.converged and r.stats["verified"], r.message
     assert 2000.0 <= r.pole.stiffness <= 3000.0 and 4.3 <= r.pole.length <= 5.0
     c = r.sim.columns
@@ -176,7 +176,7 @@ def test_mesh_refinement_when_verification_fails():
     """On a too coarse mesh the re-simulation disagrees; the mesh is refined and re-solved."""
     p = coarse(optimisation={"mesh_intervals": 5, "verify_tolerance": 0.001,
                              "max_refinements": 4})
-    r = optimise(p, log=lambda *a: None)
+    r = optimise(p)
     h = r.stats["history"]
     assert len(h) >= 2, h
     assert all(b["mesh_intervals"] > a["mesh_intervals"] for a, b in zip(h, h[1:]))
@@ -198,7 +198,7 @@ def test_three_segment_athlete_is_data():
     s = wf.simulate_problem(p)
     assert s.released and s.summary["energy_balance_max_abs_J"] < 1e-3
     assert "M3_Nm" in s.columns and "theta3_rad" in s.columns and "W3_J" in s.columns
-    r = optimise(p, log=lambda *a: None)
+    r = optimise(p)
     assert r.converged and r.stats["verified"], r.message
     assert r.sim.outcome == "valid"
 
@@ -206,8 +206,7 @@ def test_three_segment_athlete_is_data():
 def test_other_objectives(result):
     """height_at_bar puts the CoM's path over the bar position; min_work reaches a target height
     with less positive work than the highest vault needs."""
-    bar = optimise(coarse(optimisation={"objective": "height_at_bar", "bar_x": -0.3}),
-                   log=lambda *a: None)
+    bar = optimise(coarse(optimisation={"objective": "height_at_bar", "bar_x": -0.3}))
     assert bar.converged and bar.sim.outcome == "valid"
 
     def height_at(sim, x):
@@ -220,8 +219,7 @@ def test_other_objectives(result):
     # at x = -0.30 m the bar optimum is higher than the highest-peak optimum (whose peak is
     # at x = -0.01 m, so it passes -0.30 m on its way down)
     assert height_at(bar.sim, -0.3) > height_at(result.sim, -0.3) + 0.01
-    easy = optimise(coarse(optimisation={"objective": "min_work", "target_height": 6.3}),
-                    log=lambda *a: None)
+    easy = optimise(coarse(optimisation={"objective": "min_work", "target_height": 6.3}))
     assert easy.converged and easy.resimulated_peak_height_m >= 6.3 - 0.005
     s, s0 = easy.sim.summary, result.sim.summary
     assert s["W1_pos_J"] + s["W2_pos_J"] < s0["W1_pos_J"] + s0["W2_pos_J"] - 100.0
@@ -229,11 +227,8 @@ def test_other_objectives(result):
 
 def test_release_short_of_straight_is_not_valid(problem):
     """A re-simulation released at T with the pole still bent is reported as no_release."""
-    from vaultopt.optimise import _check_release_chord
-    from vaultopt.simulate import SimOptions
-    opts = wf.sim_options(problem)
-    sim = wf.simulate_problem(problem, options=SimOptions(**{**opts.__dict__,
-                                                             "release_time": 0.85}))
+    from vaultopt.solve.optimise import _check_release_chord
+    sim = wf.simulate_problem(problem, release_time=0.85)
     assert sim.columns["chord_ratio"][-1] < 0.98
     _check_release_chord(sim, 0.99)
     assert sim.outcome == "no_release" and "not straight" in sim.reason
@@ -244,8 +239,8 @@ def test_nlp_derivatives_equal_casadi_own(problem):
     """The NLP's Jacobian (generated block by block) and exact Hessian of the Lagrangian (with the
     elliptic integrals as variables) equal CasADi's own MX derivatives of the same NLP, at the
     initial guess with random multipliers (mesh of 3 intervals)."""
-    from vaultopt.collocation import Transcription
-    from vaultopt.optimise import _spec, guess_from_trajectory
+    from vaultopt.solve.collocation import Transcription
+    from vaultopt.solve.optimise import _spec, guess_from_trajectory
     import casadi as ca
     d = problem.to_dict()
     d["optimisation"]["mesh_intervals"] = 3
@@ -269,7 +264,7 @@ def test_verification_asks_a_valid_resimulation():
     """A converged solution verifies only if its re-simulated vault is valid as well as close in
     height; a least-violation solution only needs the heights and a straight pole at T."""
     from types import SimpleNamespace
-    from vaultopt.optimise import _verified
+    from vaultopt.solve.optimise import _verified
     ok, short = SimpleNamespace(outcome="valid"), SimpleNamespace(outcome="no_release")
     outside = SimpleNamespace(outcome="peak_outside_bar_zone")
     assert _verified(0.002, ok, True, 0.01)

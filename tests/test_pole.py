@@ -16,7 +16,7 @@ import pytest
 import scipy.special as sps
 from scipy.optimize import brentq
 
-from vaultopt.pole import RESIDUAL_F, Pole, PoleProperties
+from vaultopt.model.pole import RESIDUAL_F, PoleProperties, PoleSolver
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import reference_elastica as ref  # noqa: E402
@@ -30,8 +30,8 @@ EXTRA = [(0.99, 500.0), (0.99, 600.0), (0.99, 800.0), (0.999, 100.0), (0.999, 20
 TOL = 1e-8  # relative tolerance against the reference (brief: <= 1e-8)
 
 
-def new_pole(EA=None) -> Pole:
-    return Pole(PoleProperties(B, L, EA))
+def new_pole(EA=None) -> PoleSolver:
+    return PoleSolver(PoleProperties(B, L, EA))
 
 
 @pytest.fixture(scope="module")

@@ -12,11 +12,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vaultopt.pole import PoleProperties
+from vaultopt.model.pole import PoleProperties
 from vaultopt.problem import (DEFAULTS, LIMITS_DEFAULTS, OPTIMISATION_DEFAULTS,
                               SIMULATION_DEFAULTS, Limits, Optimisation, ProblemError,
                               Simulation, TorqueProfile, load_problem, load_torques_csv,
-                              problem_from_dict, save_torques_csv)
+                              problem_from_dict)
+from vaultopt.results.store import csv_text
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "problems" / "reijne2016.toml"
@@ -228,7 +229,6 @@ CASES = [
     ("M1-max", "limits.M1_max", 0.0, "limits.M1_max", "must be > 0 (got 0.0)"),
     ("hill", "limits.M2_omega0", 0.0, "limits.M2_omega0", "must be > 0 (got 0.0)"),
     ("Rn-min", "limits.Rn_min", -1.0, "limits.Rn_min", "must be >= 0 (got -1.0)"),
-    ("release-chord-min", "limits.release_chord_min", 1.5, "limits.release_chord_min", "must be <= 1"),
     ("mesh", "optimisation.mesh_intervals", 0, "optimisation.mesh_intervals", "must be >= 1 (got 0)"),
     ("degree", "optimisation.degree", 12, "optimisation.degree", "must be <= 9 (got 12)"),
     ("target-height", "optimisation.target_height", -1.0, "optimisation.target_height", "must be > 0"),
@@ -454,7 +454,7 @@ def test_csv_load(tmp_path, profile):
     assert load_torques_csv(f) == profile
     assert load_torques_csv(f, n_joints=2) == profile
     g = tmp_path / "out.csv"
-    save_torques_csv(profile, g)
+    g.write_text(csv_text(profile.columns()))
     assert g.read_text().splitlines()[0] == "time_s,M1_Nm,M2_Nm"
     assert load_torques_csv(g) == profile
     three = write(tmp_path, "3.csv", "time_s,M1_Nm,M2_Nm,M3_Nm\n0,1,2,3\n")

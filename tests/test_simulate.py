@@ -12,11 +12,14 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from vaultopt.athlete import REIJNE2016_SEGMENTS
-from vaultopt.inverse import inverse_dynamics
-from vaultopt.pole import PoleProperties
-from vaultopt.simulate import PiecewiseLinear, SimOptions, Simulator
-from vaultopt.vault import VaultModel, decathlon_points, flight
+from vaultopt.model.athlete import REIJNE2016_SEGMENTS
+from vaultopt.solve.inverse import inverse_dynamics
+from vaultopt.model.pole import PoleProperties
+from vaultopt.model.flight import decathlon_points, flight
+from vaultopt.model.torques import TorqueProfile as PiecewiseLinear
+from vaultopt.model.vault import VaultModel
+from vaultopt.problem.types import Simulation as SimOptions
+from vaultopt.solve.simulate import Simulator
 
 X0 = np.array([3.57, 1.72, 0.4, 0.0, -8.7, 1.2, 0.2, 0.0])
 POLE = PoleProperties(2522.0, 4.57)

@@ -134,10 +134,12 @@ def test_scipy_energy_balance(scipy_runs, case):
 # ------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def vaultopt_runs():
-    from vaultopt.athlete import REIJNE2016_SEGMENTS
-    from vaultopt.pole import PoleProperties
-    from vaultopt.simulate import PiecewiseLinear, SimOptions, Simulator
-    from vaultopt.vault import VaultModel
+    from vaultopt.model.athlete import REIJNE2016_SEGMENTS
+    from vaultopt.model.pole import PoleProperties
+    from vaultopt.model.torques import TorqueProfile as PiecewiseLinear
+    from vaultopt.problem.types import Simulation as SimOptions
+    from vaultopt.solve.simulate import Simulator
+    from vaultopt.model.vault import VaultModel
 
     m = VaultModel(REIJNE2016_SEGMENTS)
     sim = Simulator(m, rtol=1e-10, atol=1e-10)

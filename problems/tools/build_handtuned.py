@@ -25,11 +25,13 @@ import casadi as ca
 import numpy as np
 from scipy.optimize import minimize
 
-from vaultopt.athlete import REIJNE2016_SEGMENTS
-from vaultopt.inverse import inverse_dynamics
-from vaultopt.pole import PoleProperties
-from vaultopt.simulate import PiecewiseLinear, SimOptions, Simulator
-from vaultopt.vault import VaultModel
+from vaultopt.model.athlete import REIJNE2016_SEGMENTS
+from vaultopt.solve.inverse import inverse_dynamics
+from vaultopt.model.pole import PoleProperties
+from vaultopt.model.torques import TorqueProfile
+from vaultopt.problem.types import Simulation
+from vaultopt.solve.simulate import Simulator
+from vaultopt.model.vault import VaultModel
 
 POLE = PoleProperties(2522.0, 4.57)
 X0 = np.array([3.57, 1.72, 0.4, 0.0, -8.7, 1.2, 0.2, 0.0])
@@ -93,7 +95,7 @@ def inverse_cost(p):
 
 def forward_cost(vals, knots, sim, verbose=False):
     M = vals.reshape(2, -1).T
-    res = sim.run(POLE, X0, PiecewiseLinear(knots, M), SimOptions(t_max=1.6))
+    res = sim.run(POLE, X0, TorqueProfile(knots, M), Simulation(t_max=1.6))
     s = res.summary
     if not res.released:
         return 50 + 10 * (0.99 - s["min_chord_ratio"] if False else 1.0)

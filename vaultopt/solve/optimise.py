@@ -12,17 +12,23 @@
 """
 from __future__ import annotations
 
-import math
+import logging
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .collocation import Spec, Transcription
-from .problem import Problem, TorqueProfile
-from .simulate import PiecewiseLinear, SimOptions, SimResult
-from .pole import ELLIPTIC_F, PoleProperties
-from . import workflows as wf
+from vaultopt.model.pole import ELLIPTIC_F, PoleProperties
+from vaultopt.model.takeoff import speed_angle
+from vaultopt.model.torques import TorqueProfile
+from vaultopt.model.vault import POLE_NAMES
+from vaultopt.problem.parse import problem_from_dict
+from vaultopt.problem.types import Problem
+from vaultopt.solve import workflows as wf
+from vaultopt.solve.collocation import Spec, Transcription
+from vaultopt.solve.simulate import SimResult
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -46,16 +52,11 @@ class OptimiseResult:
         return self.sim.summary["peak_height_m"]
 
 
-def _state_names(model):
-    return (["x1_m", "y1_m", "phi_rad"] + model._theta_names("rad")
-            + ["vx1_mps", "vy1_mps", "dphi_radps"] + model._theta_names("radps", prefix="d"))
-
-
 def guess_from_trajectory(tr: Transcription, cols: dict, torques, T: float) -> np.ndarray:
     """Initial decision vector from a trajectory (columns as in trajectory.csv) and torques."""
     m = tr.m
     t = np.asarray(cols["time_s"])
-    names = _state_names(m)
+    names = m.state_names
     tm = tr.mesh_t * T
     tc = tr.t_col * T
 
@@ -64,12 +65,12 @@ def guess_from_trajectory(tr: Transcription, cols: dict, torques, T: float) -> n
 
     Xm = np.array([[interp(n, tt) for n in names] for tt in tm])
     Xc = np.array([[interp(n, tt) for n in names] for tt in tc])
-    zn = ["pole_p_nondim", "pole_k_nondim", "pole_phi_top_rad"]
+    zn = POLE_NAMES
     Zm = np.array([[interp(n, tt) for n in zn] for tt in tm])
     Zc = np.array([[interp(n, tt) for n in zn] for tt in tc])
     Wm = np.asarray(ELLIPTIC_F.map(len(tm))(Zm.T)).T
     Wc = np.asarray(ELLIPTIC_F.map(len(tc))(Zc.T)).T
-    prof = torques if torques is not None else PiecewiseLinear([0.0], np.zeros((1, m.nu)))
+    prof = torques if torques is not None else TorqueProfile.zeros(m.nu)
     U = np.array([prof.value(tt) for tt in tm]).reshape(len(tm), m.nu)
     Mmax = np.asarray(tr.spec.limits.M_max[:m.nu])
     U = np.clip(U, -0.999 * Mmax, 0.999 * Mmax)
@@ -83,17 +84,35 @@ def guess_from_trajectory(tr: Transcription, cols: dict, torques, T: float) -> n
     if "length" in o.free:
         vals["L"] = [tr.spec.length]
     x0 = tr.spec.x0
+    speed, angle = speed_angle(x0[m.nq], x0[m.nq + 1])
     if "speed" in o.free:
-        vals["speed"] = [math.hypot(x0[m.nq], x0[m.nq + 1])]
+        vals["speed"] = [speed]
     if "angle" in o.free:
-        vals["angle"] = [math.atan2(x0[m.nq + 1], -x0[m.nq])]
+        vals["angle"] = [angle]
     return tr.pack(vals)
+
+
+@dataclass
+class _Attempt:
+    """One solve on one mesh, with its re-simulation: what the refinement loop keeps."""
+
+    tr: Transcription
+    out: dict               # Transcription.solve's result
+    sol: dict               # the unpacked solution (physical values)
+    T: float                # release time (s)
+    prof: TorqueProfile     # the optimal torques
+    pole: PoleProperties    # the pole used (optimised if free)
+    x0: np.ndarray          # take-off state used
+    sim: SimResult          # the re-simulation
+    peak_height: float      # the collocation's peak height (m)
+    peak_x: float           # its x (m)
+    how: str                # "direct", "recovered" or "infeasible"
 
 
 def _spec(problem: Problem, mesh=None, elastic=False) -> Spec:
     return Spec(model=wf.model_for(problem), stiffness=problem.pole.stiffness,
                 length=problem.pole.length, inv_axial=problem.pole.inv_axial,
-                x0=wf.takeoff_state(problem), limits=problem.limits, opt=problem.optimisation,
+                x0=problem.takeoff_state, limits=problem.limits, opt=problem.optimisation,
                 release_chord_ratio=problem.simulation.release_chord_ratio, mesh=mesh,
                 elastic=elastic)
 
@@ -102,7 +121,7 @@ def _spec(problem: Problem, mesh=None, elastic=False) -> Spec:
 FEASIBLE_SLACK = 1e-6
 
 
-def _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress, log):
+def _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress):
     """After a failed solve: the elastic problem (every limit with a slack, least weighted
     violation; collocation.ELASTIC_WEIGHTS), from the same guess.
 
@@ -116,20 +135,20 @@ def _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress, log):
     oe = el.solve(guess_from_trajectory(el, cols, prof0, T0), progress=progress,
                   max_iter=o.max_iter, tol=o.tol)
     if not oe["success"]:
-        log(f"feasibility phase: Ipopt {oe['status']} after {oe['iterations']} iterations")
+        log.info(f"feasibility phase: Ipopt {oe['status']} after {oe['iterations']} iterations")
         return None, None
     sl = el.slacks(oe["w"])
     worst = max(sl.values(), default=0.0)
     w_tr = tr.pack(el.unpack(oe["w"]))
     if worst <= FEASIBLE_SLACK:
-        log(f"feasibility phase: every limit met after {oe['iterations']} iterations; "
+        log.info(f"feasibility phase: every limit met after {oe['iterations']} iterations; "
             "solving again from there")
         out = tr.solve(w_tr, progress=progress, max_iter=o.max_iter, tol=o.tol)
         out["iterations"] += oe["iterations"]
         out["t_build_s"] += oe["t_build_s"]
         out["t_solve_s"] += oe["t_solve_s"]
         return out, ("recovered" if out["success"] else None)
-    log(f"feasibility phase: no vault meets every limit (largest slack {worst:.3g})")
+    log.info(f"feasibility phase: no vault meets every limit (largest slack {worst:.3g})")
     return dict(oe, w=w_tr, success=False, status="Infeasible (least-violation vault)",
                 constraint_violation=tr.max_violation(w_tr)), "infeasible"
 
@@ -138,10 +157,6 @@ def _profile_from(tr: Transcription, sol: dict) -> tuple:
     T = float(sol["T"][0])
     t = tr.mesh_t * T
     return T, TorqueProfile(t, sol["U"])
-
-
-def _x0_from(tr: Transcription, sol: dict) -> np.ndarray:
-    return np.asarray(sol["X_mesh"][0], float)
 
 
 def _refine_mesh(tr: Transcription, sol: dict, problem: Problem, pole: PoleProperties,
@@ -199,7 +214,6 @@ def _diagnose(problem: Problem, cols, prof0, T0, progress) -> str | None:
 
     Solves once more with twice the allowed work fraction; if that converges, says so in words.
     """
-    from .problem import problem_from_dict
     lim = problem.limits
     d = problem.to_dict()
     frac = 2.0 * lim.work_fraction_max
@@ -221,8 +235,7 @@ def _diagnose(problem: Problem, cols, prof0, T0, progress) -> str | None:
             "what this athlete, pole and take-off cannot meet")
 
 
-def optimise(problem: Problem, init=None, progress=None, log=print,
-             diagnose=True) -> OptimiseResult:
+def optimise(problem: Problem, init=None, progress=None, diagnose=True) -> OptimiseResult:
     """Optimal torques (and pole / take-off where free) for ``problem``; see module docstring.
 
     ``init``: None, or (trajectory columns, TorqueProfile, T) of an earlier result.
@@ -235,11 +248,11 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
     if init is None:
         sim0 = wf.simulate_problem(problem)
         cols, prof0, T0 = sim0.columns, problem.torques, float(sim0.release_time)
-        log(f"initial guess: hand-tuned profile simulated ({sim0.outcome}, "
+        log.info(f"initial guess: hand-tuned profile simulated ({sim0.outcome}, "
             f"peak {sim0.summary['peak_height_m']:.3f} m, release {T0:.3f} s)")
     else:
         cols, prof0, T0 = init
-        log(f"initial guess: previous result (release {T0:.3f} s)")
+        log.info(f"initial guess: previous result (release {T0:.3f} s)")
     T0 = float(np.clip(T0, o.T_min, o.T_max))
     mesh = None
     stalled = False
@@ -253,23 +266,21 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
         out = tr.solve(w0, progress=progress, max_iter=o.max_iter, tol=o.tol)
         how = "direct"
         if not out["success"]:
-            log(f"mesh {tr.N} intervals: Ipopt {out['status']} after {out['iterations']} "
+            log.info(f"mesh {tr.N} intervals: Ipopt {out['status']} after {out['iterations']} "
                 "iterations; trying a feasibility phase")
-            fo, fhow = _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress, log)
+            fo, fhow = _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress)
             if fhow is not None:
                 fo["iterations"] += out["iterations"]
                 out, how = fo, fhow
         sol = tr.unpack(out["w"])
         T, prof = _profile_from(tr, sol)
         pole = PoleProperties(float(sol["B"][0]), float(sol["L"][0]), problem.pole.axial_stiffness)
-        x0 = _x0_from(tr, sol)
-        opts = wf.sim_options(problem)
+        x0 = np.asarray(sol["X_mesh"][0], float)
         # release at the optimal release time T (a decision variable): near the straight pole
         # the wrist rate rises steeply (psi_top ~ sqrt(L - l)), and releasing by the chord
         # criterion a few microseconds after T would report the state just past the NLP's
-        opts = SimOptions(**{**opts.__dict__, "t_max": max(opts.t_max, 1.5 * T),
-                             "release_time": T})
-        sim = wf.simulate_problem(problem, torques=prof, pole=pole, x0=x0, options=opts)
+        sim = wf.simulate_problem(problem, torques=prof, pole=pole, x0=x0, release_time=T,
+                                  t_max=max(problem.simulation.t_max, 1.5 * T))
         _check_release_chord(sim, problem.simulation.release_chord_ratio)
         ph, px = (float(v) for v in tr.report_f(out["w"])[:2])
         rh = sim.summary["peak_height_m"]
@@ -278,10 +289,10 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
                             status=out["status"], solved=how, peak_height_m=ph,
                             resimulated_peak_height_m=rh, difference_m=diff,
                             solve_time_s=out["t_solve_s"], build_time_s=out["t_build_s"]))
-        log(f"mesh {tr.N} intervals: {out['status']} after {out['iterations']} iterations "
+        log.info(f"mesh {tr.N} intervals: {out['status']} after {out['iterations']} iterations "
             f"({out['t_solve_s']:.2f} s); height {ph:.4f} m, re-simulated {rh:.4f} m "
             f"(difference {diff * 100:.2f} cm)")
-        last = (tr, out, sol, T, prof, pole, x0, sim, ph, px, how)
+        last = _Attempt(tr, out, sol, T, prof, pole, x0, sim, ph, px, how)
         if not out["success"] or _verified(diff, sim, True, o.verify_tolerance):
             break
         if (len(history) >= 2 and diff <= o.verify_tolerance
@@ -300,7 +311,8 @@ def optimise(problem: Problem, init=None, progress=None, log=print,
             w0 = None
             cols = _solution_columns(tr, sol)
             prof0, T0 = prof, T
-    tr, out, sol, T, prof, pole, x0, sim, ph, px, how = last
+    tr, out, T, prof, pole, x0, sim = last.tr, last.out, last.T, last.prof, last.pole, last.x0, last.sim
+    ph, px, how = last.peak_height, last.peak_x, last.how
     rh = sim.summary["peak_height_m"]
     verified = _verified(abs(ph - rh), sim, out["success"], o.verify_tolerance)
     converged = out["success"]
@@ -350,9 +362,9 @@ def _solution_columns(tr: Transcription, sol: dict) -> dict:
     P = np.vstack([np.zeros((tr.N + 1, m.nu)), sol["P_pos"] - sol["P_neg"]])
     order = np.argsort(t, kind="stable")
     cols = {"time_s": t[order]}
-    for i, n in enumerate(_state_names(m)):
+    for i, n in enumerate(m.state_names):
         cols[n] = X[order, i]
-    for i, n in enumerate(["pole_p_nondim", "pole_k_nondim", "pole_phi_top_rad"]):
+    for i, n in enumerate(POLE_NAMES):
         cols[n] = Z[order, i]
     for j in range(m.nu):
         cols[f"P{j + 1}_W"] = P[order, j]

@@ -38,10 +38,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from . import pole as pole_mod
-from .athlete import G, Chain
-
-GROUND_Y = 0.20  #: ground level (m): the origin is the pole tip in the box, 0.20 m below ground
+from vaultopt.model import pole as pole_mod
+from vaultopt.model.athlete import Chain
 
 
 @dataclass
@@ -57,6 +55,19 @@ class Symbols:
     @property
     def x(self):
         return ca.vertcat(self.q, self.qd)
+
+
+def state_names(n_segments: int) -> list[str]:
+    """Names (with units) of the state x = (q, qd) of an athlete of ``n_segments`` segments:
+    ``x1_m, y1_m, phi_rad, theta_rad, [theta3_rad, ...], vx1_mps, vy1_mps, dphi_radps,
+    dtheta_radps, ...`` -- the trajectory columns and the order of x everywhere."""
+    th = ["theta" if j == 1 else f"theta{j + 1}" for j in range(1, n_segments)]
+    return (["x1_m", "y1_m", "phi_rad"] + [f"{t}_rad" for t in th]
+            + ["vx1_mps", "vy1_mps", "dphi_radps"] + [f"d{t}_radps" for t in th])
+
+
+#: names of the pole unknowns z = (p, k, phi_t) in the trajectory columns
+POLE_NAMES = ["pole_p_nondim", "pole_k_nondim", "pole_phi_top_rad"]
 
 
 class VaultModel:
@@ -87,6 +98,13 @@ class VaultModel:
             "vault_implicit", [s.x, s.z, s.u, qdd, s.par],
             [ca.mtimes(e["Mbar"], qdd) - e["Q"], e["r"]], ["x", "z", "u", "qdd", "par"],
             ["dyn", "r"])
+        # chord l = |hands|, its rate and acceleration from the state and its derivative
+        xd_s = ca.SX.sym("xdot", self.nx)
+        chord = e["chord"]
+        chord_d = ca.jtimes(chord, s.x, ca.vertcat(s.qd, xd_s[self.nq:]))
+        chord_dd = ca.jtimes(chord_d, s.x, ca.vertcat(s.qd, xd_s[self.nq:]))
+        #: (x, xdot) -> (l, dl/dt, d2l/dt2) (m, m/s, m/s^2)
+        self.chord_f = ca.Function("chord_rates", [s.x, xd_s], [chord, chord_d, chord_dd])
         o = e["outputs"]
         #: cheap event quantities for the simulator
         self.event_names = ["chord_ratio", "Rn_N", "pole_xh_nondim", "lowest_y_m", "pole_angle_rad"]
@@ -137,12 +155,8 @@ class VaultModel:
         powers = [M1 * betad] + [u[j] * qd[2 + j] for j in range(1, self.nu)]
 
         o = {}
-        qn = ["x1_m", "y1_m", "phi_rad"] + self._theta_names("rad")
-        qdn = ["vx1_mps", "vy1_mps", "dphi_radps"] + self._theta_names("radps", prefix="d")
-        for i, n in enumerate(qn):
-            o[n] = q[i]
-        for i, n in enumerate(qdn):
-            o[n] = qd[i]
+        for i, n in enumerate(self.state_names):
+            o[n] = ca.vertcat(q, qd)[i]
         for j in range(self.nu):
             o[f"M{j + 1}_Nm"] = u[j]
         o["chord_m"] = l
@@ -174,12 +188,18 @@ class VaultModel:
                     com=com, comd=comd, powers=powers, po=po, pts=pts, outputs=o,
                     E_kin=E_kin, E_pot=E_pot)
 
-    def _theta_names(self, unit, prefix=""):
-        names = []
-        for j in range(1, self.nu):
-            base = "theta" if j == 1 else f"theta{j + 1}"
-            names.append(f"{prefix}{base}_{unit}")
-        return names
+    @property
+    def joint_names(self) -> list[str]:
+        """Joint k (1-based, the torque M<k>): "wrist" (hands on the pole), then each joint
+        named after the segments it joins ("shoulder" between arms and body in the thesis
+        athlete; "arms-trunk" style names otherwise, from ``athlete.joint_name``)."""
+        return self.chain.joint_names
+
+    @property
+    def state_names(self) -> list[str]:
+        """Names (with units) of the state x = (q, qd) (``state_names``)."""
+        return state_names(self.nu)
+
 
 
 def _substitute(tree, sym, value):
@@ -205,26 +225,3 @@ def _substitute(tree, sym, value):
         return new[t]
 
     return rebuild(skeleton)
-
-
-def flight(com_x, com_y, com_vx, com_vy, y_arms=None, vy_arms=None,
-           bar_x=(-0.80, 0.0)):
-    """Ballistic flight of the whole-body CoM after release (thesis 4.7, erratum 6, 9).
-
-    Returns peak height above ground (m), its x (m), time from release to the peak (s), whether the
-    peak lies in the bar zone, and the thesis arms-CoM variant (eq. 4.73-4.74).
-    """
-    rise_t = max(com_vy, 0.0) / G
-    peak_y = com_y + max(com_vy, 0.0) ** 2 / (2 * G)
-    peak_x = com_x + com_vx * rise_t
-    out = dict(peak_height_m=peak_y - GROUND_Y, peak_x_m=peak_x, time_to_peak_s=rise_t,
-               in_bar_zone=bool(bar_x[0] <= peak_x <= bar_x[1]))
-    if y_arms is not None:
-        out["peak_height_arms_m"] = y_arms + max(vy_arms, 0.0) ** 2 / (2 * G) - GROUND_Y
-    return out
-
-
-def decathlon_points(height_m: float) -> int:
-    """IAAF decathlon points for the pole vault: floor(0.2797 (h_cm - 100)^1.35) (erratum 7)."""
-    h = height_m * 100.0
-    return int(0.2797 * (h - 100.0) ** 1.35) if h > 100.0 else 0

@@ -1,27 +1,16 @@
-"""Command line: ``vaultopt simulate | pole | optimise | compare | export``.
-
-Parsing and printing only; the work is in workflows.py. Errors in the user's input end with one
-line on stderr naming the file, the key and the problem, exit status 2, and nothing written.
-"""
+"""`vaultopt simulate` and `vaultopt pole`: parsing and printing; the work is in
+vaultopt.solve (simulation, pole calculator) and vaultopt.results (the result directory)."""
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
-from . import __version__
-
-EXAMPLES = {
-    "simulate": "example:\n  vaultopt simulate problems/reijne2016.toml --out results/reijne2016-handtuned",
-    "pole": "example:\n  vaultopt pole --stiffness 2522 --length 4.57 --chord 4.113 --moment 200 --json",
-    "optimise": "example:\n  vaultopt optimise problems/reijne2016.toml --out results/reijne2016",
-    "compare": "example:\n  vaultopt compare results/reijne2016 results/reijne2016-handtuned --out results/compare",
-    "export": "example:\n  vaultopt export results/reijne2016 --rate 100",
-}
-
-
-class UserError(Exception):
-    """Bad input: reported as one line, exit 2."""
+from vaultopt.cli.errors import UserError
+from vaultopt.problem.parse import load_problem
+from vaultopt.problem.torques_csv import load_torques_csv
+from vaultopt.results.store import dumps_json
+from vaultopt.results.writing import simulation_summary, write_simulation
+from vaultopt.solve.workflows import pole_calculator, simulate_problem
 
 
 def _fmt_summary(s: dict) -> str:
@@ -46,22 +35,19 @@ def _fmt_summary(s: dict) -> str:
 
 
 def cmd_simulate(a) -> int:
-    from . import workflows as wf
-    from .problem import load_problem, load_torques_csv
     prob = load_problem(a.problem)
     torques = load_torques_csv(a.torques, prob.n_joints) if a.torques else None
     out = Path(a.out) if a.out else Path("results") / f"{prob.name}-simulation"
     if out.exists() and not a.force:
         raise UserError(f"{out}: already exists; not overwritten (use --force to replace it)")
-    sim = wf.simulate_problem(prob, torques)
-    wf.write_simulation(prob, sim, out, force=a.force, argv=sys.argv, torques=torques)
-    print(_fmt_summary(wf.simulation_summary(prob, sim)))
+    sim = simulate_problem(prob, torques)
+    write_simulation(prob, sim, out, force=a.force, argv=sys.argv, torques=torques)
+    print(_fmt_summary(simulation_summary(prob, sim)))
     print(f"wrote {out}/ (trajectory.csv, summary.json)")
     return 0
 
 
 def cmd_pole(a) -> int:
-    from .workflows import pole_calculator
     for name in ("stiffness", "length", "chord"):
         if getattr(a, name) <= 0:
             raise UserError(f"--{name}: must be > 0 (got {getattr(a, name)})")
@@ -69,7 +55,6 @@ def cmd_pole(a) -> int:
         raise UserError(f"--axial-stiffness: must be > 0 (got {a.axial_stiffness})")
     r = pole_calculator(a.stiffness, a.length, a.chord, a.moment, a.axial_stiffness)
     if a.json:
-        from .results import dumps_json
         print(dumps_json(r), end="")
     else:
         print(f"pole B = {a.stiffness:g} N m^2, L = {a.length:g} m, chord {a.chord:g} m "
@@ -89,19 +74,7 @@ def cmd_pole(a) -> int:
     return 0 if r["ok"] else 1
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="vaultopt", description="Pole-vault technique optimisation: elastica pole, "
-        "two-segment athlete, direct collocation (CasADi/Ipopt).",
-        epilog="example:\n  vaultopt optimise problems/reijne2016.toml",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--version", action="version", version=f"vaultopt {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
-
-    def add(name, help_):
-        return sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES[name],
-                              formatter_class=argparse.RawDescriptionHelpFormatter)
-
+def register(add):
     s = add("simulate", "forward-simulate a problem's torque profile (or a torques CSV)")
     s.add_argument("problem", help="problem file (TOML)")
     s.add_argument("--torques", metavar="CSV", help="torque profile, columns time_s,M1_Nm,M2_Nm")
@@ -120,35 +93,3 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--json", action="store_true", help="print JSON")
     s.set_defaults(func=cmd_pole)
 
-    import importlib
-    for mod in ("cli_optimise", "cli_report"):  # further commands, each in its own module
-        try:
-            m = importlib.import_module(f"vaultopt.{mod}")
-        except ModuleNotFoundError as exc:  # pragma: no cover - module not written yet
-            if exc.name != f"vaultopt.{mod}":
-                raise
-            continue
-        m.register(add)
-    return p
-
-
-def main(argv=None) -> int:
-    from .problem import ProblemError
-    from .results import ResultError
-    parser = build_parser()
-    a = parser.parse_args(argv)
-    if not getattr(a, "command", None):
-        parser.print_help()
-        return 2
-    try:
-        return a.func(a)
-    except (UserError, ProblemError, ResultError) as exc:
-        print(f"vaultopt {a.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:  # pragma: no cover
-        print("vaultopt: interrupted; nothing written", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

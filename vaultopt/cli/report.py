@@ -8,11 +8,15 @@ import sys
 import time
 from pathlib import Path
 
+from vaultopt.cli.errors import UserError
+from vaultopt.reporting import compare as cmp
+from vaultopt.reporting import export as ex
+from vaultopt.reporting.runs import load_runs
+
 VECTOR_CHOICES = ("svg", "pdf", "none")
 
 
 def _labels(a, n):
-    from .cli import UserError
     if not a.labels:
         return None
     labels = [s.strip() for s in a.labels.split(",")]
@@ -23,7 +27,6 @@ def _labels(a, n):
 
 
 def _check_out(out: Path, force: bool):
-    from .cli import UserError
     if out.exists() and not force:
         raise UserError(f"{out}: already exists; not overwritten (use --force to replace it)")
 
@@ -33,14 +36,12 @@ def _vector(a):
 
 
 def cmd_compare(a) -> int:
-    from . import compare as cmp
-    from .cli import UserError
     if len(a.inputs) < 2:
         raise UserError("need at least two results (or problem files) to compare")
     out = Path(a.out) if a.out else None
     if out is not None:
         _check_out(out, a.force)
-    runs = cmp.load_runs(a.inputs, _labels(a, len(a.inputs)))
+    runs = load_runs(a.inputs, _labels(a, len(a.inputs)))
     table = cmp.comparison_table(runs)
     print(cmp.compare_text(runs, table), end="")
     if out is not None:
@@ -50,12 +51,9 @@ def cmd_compare(a) -> int:
 
 
 def cmd_export(a) -> int:
-    from . import compare as cmp
-    from . import export as ex
-    from .cli import UserError
     if not (a.rate > 0) or a.rate > 10000:
         raise UserError(f"--rate: must be > 0 and <= 10000 Hz (got {a.rate:g})")
-    runs = cmp.load_runs(a.results, _labels(a, len(a.results)))
+    runs = load_runs(a.results, _labels(a, len(a.results)))
     out = Path(a.out) if a.out else ex.default_out(runs[0])
     _check_out(out, a.force)
     t0 = time.perf_counter()

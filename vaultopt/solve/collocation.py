@@ -35,11 +35,13 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .athlete import G
-from .pole import K_MAX, P_MAX, P_MIN, PHI_MAX, PHI_MIN
-from .vault import GROUND_Y, VaultModel
-
-JOINT_NAMES = {0: "wrist", 1: "shoulder"}
+from vaultopt.model.constants import G, GROUND_Y
+from vaultopt.model.flight import peak
+from vaultopt.model.pole import K_MAX, P_MAX, P_MIN, PHI_MAX, PHI_MIN
+from vaultopt.model.takeoff import arms_x_for_length, speed_angle, velocity
+from vaultopt.model.vault import VaultModel
+from vaultopt.problem.tables import limit_words
+from vaultopt.problem.types import Limits, Optimisation
 BAR_MARGIN = 0.01  #: m, the optimum's peak is kept this far inside the bar zone
 MU_STRATEGY = "adaptive"  #: Ipopt barrier update (measured: 180 iterations against 224 monotone)
 
@@ -85,8 +87,8 @@ class Spec:
     length: float
     inv_axial: float
     x0: np.ndarray             # take-off state (q, qd)
-    limits: object             # problem.Limits
-    opt: object                # problem.Optimisation
+    limits: Limits
+    opt: Optimisation
     release_chord_ratio: float = 0.99
     mesh: np.ndarray | None = None   # interval fractions summing to 1 (None: uniform)
     elastic: bool = False      # feasibility phase: every limit block gets a slack (see below)
@@ -98,6 +100,29 @@ EQUATIONS = ("takeoff", "mesh", "continuity", "dynamics", "pole", "pole_mesh", "
 #: weight of a limit's slack in the elastic objective (scaled units); the release chord defines
 #: the release and is the last thing to give up
 ELASTIC_WEIGHTS = {"release_chord": 100.0}
+
+
+def _max_height(tr, end):
+    return -tr.peak_h
+
+
+def _height_at_bar(tr, end):
+    o = tr.spec.opt
+    tb = (o.bar_x - end["com_x"]) / end["com_vx"]   # vx < 0 at release
+    tr._con("bar_reach", tb, 0.0, None, 1.0, "s", 1.0, "time to reach the bar")
+    return -(end["com_y"] + end["com_vy"] * tb - G * tb * tb / 2 - GROUND_Y)
+
+
+def _min_work(tr, end):
+    tr._con("target", tr.peak_h, tr.spec.opt.target_height, None, 1.0, "m", 1.0,
+            "peak height (target)")
+    return tr.Wpos_total / 1000.0
+
+
+#: the NLP term of each objective of problem/tables.py OBJECTIVE_TABLE (scaled to order one;
+#: minimised), with the constraints it needs
+OBJECTIVE_TERMS = {"max_height": _max_height, "height_at_bar": _height_at_bar,
+                   "min_work": _min_work}
 
 
 class Transcription:
@@ -165,64 +190,84 @@ class Transcription:
 
     # ------------------------------------------------------------------ build
     def _build(self):
-        sp, m, lim, o = self.spec, self.m, self.spec.limits, self.spec.opt
+        """The NLP: variables, the model's equations, the limits, release, objective."""
+        v = self._variables()
+        self._takeoff(v)
+        pts = self._points(v)
+        self._equations(v, pts)
+        self._path_limits(v, pts)
+        self._joint_limits(v, pts)
+        self._work_limit(v, pts)
+        self._release(v, pts)
+        self._objective(v, pts)
+        self._assemble(v)
+
+    def _limit(self, name, key, expr, lb, ub, scale, times, words=None):
+        """A limit block worded from the settings table (``problem/tables.py``)."""
+        w, unit = limit_words(key)
+        self._con(name, expr, lb, ub, scale, unit, times, words or w)
+
+    def _variables(self) -> dict:
+        """Decision variables in the order of the class docstring (physical values)."""
+        sp, m, o = self.spec, self.m, self.spec.opt
         N, d, nx, nq, nu = self.N, self.d, m.nx, m.nq, m.nu
         free = set(o.free)
-        # -- variables
-        T = self._var("T", (1,), o.T_min, o.T_max, 1.0)[0]
+        v = {}
+        v["T"] = self._var("T", (1,), o.T_min, o.T_max, 1.0)[0]
         # interval lengths as variables tied to T: keeps T out of every collocation equation
         # (a dense Jacobian column that made derivative generation slow)
-        H = self._var("H", (N,), o.T_min * self.frac, o.T_max * self.frac, self.frac)
-        B = (self._var("B", (1,), *o.stiffness_bounds, sp.stiffness)[0] if "stiffness" in free
-             else ca.MX(sp.stiffness))
-        L = (self._var("L", (1,), *o.length_bounds, sp.length)[0] if "length" in free
-             else ca.MX(sp.length))
-        x0 = sp.x0
-        speed0 = math.hypot(x0[nq], x0[nq + 1])
-        angle0 = math.atan2(x0[nq + 1], -x0[nq])
-        speed = (self._var("speed", (1,), *o.speed_bounds, speed0)[0] if "speed" in free
-                 else ca.MX(speed0))
-        angle = (self._var("angle", (1,), *o.angle_bounds, 1.0)[0] if "angle" in free
-                 else ca.MX(angle0))
+        v["H"] = self._var("H", (N,), o.T_min * self.frac, o.T_max * self.frac, self.frac)
+        v["B"] = (self._var("B", (1,), *o.stiffness_bounds, sp.stiffness)[0]
+                  if "stiffness" in free else ca.MX(sp.stiffness))
+        v["L"] = (self._var("L", (1,), *o.length_bounds, sp.length)[0] if "length" in free
+                  else ca.MX(sp.length))
+        speed0, angle0 = speed_angle(sp.x0[nq], sp.x0[nq + 1])
+        v["speed"] = (self._var("speed", (1,), *o.speed_bounds, speed0)[0] if "speed" in free
+                      else ca.MX(speed0))
+        v["angle"] = (self._var("angle", (1,), *o.angle_bounds, 1.0)[0] if "angle" in free
+                      else ca.MX(angle0))
         xsc = np.array([2.0, 2.0] + [1.0] * (nq - 2) + [5.0] * nq)
         inf = np.inf
-        Xm = self._var("X_mesh", (N + 1, nx), -inf, inf, xsc)
-        Xc = self._var("X_col", (N * d, nx), -inf, inf, xsc)
+        v["Xm"] = self._var("X_mesh", (N + 1, nx), -inf, inf, xsc)
+        v["Xc"] = self._var("X_col", (N * d, nx), -inf, inf, xsc)
         zlb, zub = [P_MIN, 0.0, PHI_MIN], [P_MAX, K_MAX, PHI_MAX]
-        Zm = self._var("Z_mesh", (N + 1, 3), zlb, zub, 1.0)
-        Zc = self._var("Z_col", (N * d, 3), zlb, zub, 1.0)
-        Wm = self._var("W_mesh", (N + 1, 4), -inf, inf, 1.0)
-        Wc = self._var("W_col", (N * d, 4), -inf, inf, 1.0)
-        Mmax = np.array(lim.M_max[:nu])
-        U = self._var("U", (N + 1, nu), -Mmax, Mmax, Mmax)
-        Pp = self._var("P_pos", (N * d, nu), 0.0, inf, 1000.0)
-        Pn = self._var("P_neg", (N * d, nu), 0.0, inf, 1000.0)
-        par = ca.vertcat(B, L, sp.inv_axial)
-        self.sym = dict(T=T, B=B, L=L, speed=speed, angle=angle, Xm=Xm, Xc=Xc, Zm=Zm, Zc=Zc,
-                        Wm=Wm, Wc=Wc, U=U, Pp=Pp, Pn=Pn)
+        v["Zm"] = self._var("Z_mesh", (N + 1, 3), zlb, zub, 1.0)
+        v["Zc"] = self._var("Z_col", (N * d, 3), zlb, zub, 1.0)
+        v["Wm"] = self._var("W_mesh", (N + 1, 4), -inf, inf, 1.0)
+        v["Wc"] = self._var("W_col", (N * d, 4), -inf, inf, 1.0)
+        self.Mmax = np.array(self.spec.limits.M_max[:nu])
+        v["U"] = self._var("U", (N + 1, nu), -self.Mmax, self.Mmax, self.Mmax)
+        v["Pp"] = self._var("P_pos", (N * d, nu), 0.0, inf, 1000.0)
+        v["Pn"] = self._var("P_neg", (N * d, nu), 0.0, inf, 1000.0)
+        v["par"] = ca.vertcat(v["B"], v["L"], sp.inv_axial)
+        self.sym = v
+        return v
 
-        # -- initial state (take-off), consistent with free L / speed / angle
-        s0 = m.segments[0]
-        q0 = ca.DM(x0[:nq])
-        hands0 = np.array([x0[0] + s0.com * math.sin(x0[2]), x0[1] + s0.com * math.cos(x0[2])])
-        c0 = float(np.hypot(*hands0)) / sp.length     # chord ratio kept when L changes
-        hx = ca.sqrt((c0 * L) ** 2 - hands0[1] ** 2)
-        x1_0 = hx - s0.com * math.sin(x0[2])
-        xinit = ca.vertcat(x1_0, q0[1:], -speed * ca.cos(angle), speed * ca.sin(angle),
-                           ca.DM(x0[nq + 2:]))
-        self._con("takeoff", Xm[0, :].T - xinit, 0.0, 0.0, 1.0, "", 0.0, "take-off state")
+    def _takeoff(self, v):
+        """The take-off state, consistent with a free length (the chord ratio kept, the hands
+        at their height: model.takeoff), speed or angle."""
+        sp, m = self.spec, self.m
+        nq, x0 = m.nq, self.spec.x0
+        x1 = arms_x_for_length(x0[0], x0[1], x0[2], m.segments[0].com, sp.length, v["L"])
+        vx, vy = velocity(v["speed"], v["angle"])
+        xinit = ca.vertcat(x1, ca.DM(x0[1:nq]), vx, vy, ca.DM(x0[nq + 2:]))
+        self._con("takeoff", v["Xm"][0, :].T - xinit, 0.0, 0.0, 1.0, "", 0.0, "take-off state")
 
-        # -- model functions (SX inside), each evaluated once for all points with .map
+    def _points(self, v) -> dict:
+        """The model at every mesh and collocation point: the linear maps of the scheme and
+        the model functions evaluated once for all points (``.map``)."""
+        m = self.m
+        N, d, nx, nq, nu = self.N, self.d, m.nx, m.nq, m.nu
         xs, zs, us, ps, ws = m.sym.x, m.sym.z, m.sym.u, m.sym.par, m.sym.w
         # the expressions with the elliptic integrals w as symbols: carried as variables
         e = m.expr_w
-        oo = e["outputs"]
+        out = e["outputs"]
         path_names = ["Rn", "max_bending", "chord", "lowest_y", "beta", "pole_angle", "com_x",
                       "com_y", "com_vx", "com_vy", "body_angle", "E_total"]
-        path = ca.vertcat(oo["Rn_N"], oo["max_bending_Nm"], oo["chord_m"], oo["lowest_y_m"],
-                          oo["beta_rad"], oo["pole_angle_rad"], oo["com_x_m"], oo["com_y_m"],
-                          oo["com_vx_mps"], oo["com_vy_mps"], oo["body_angle_rad"],
-                          oo["E_total_J"])
+        path = ca.vertcat(out["Rn_N"], out["max_bending_Nm"], out["chord_m"], out["lowest_y_m"],
+                          out["beta_rad"], out["pole_angle_rad"], out["com_x_m"], out["com_y_m"],
+                          out["com_vx_mps"], out["com_vy_mps"], out["body_angle_rad"],
+                          out["E_total_J"])
         self.path_names = path_names
         Mg = m.chain.total_mass * G
         xdot_s = ca.SX.sym("xdot", nx)
@@ -243,7 +288,6 @@ class Transcription:
         Bc = np.zeros((nc, nc))        # contribution of the collocation states
         Dm = np.zeros((nc, N))         # continuity: x_{i+1} = D0 x_i + sum_k D_k x_{i,k}
         Iu = np.zeros((N + 1, nc))     # linear control interpolation
-        fcol = np.zeros(nc)
         tc_all = np.zeros(nc)
         for i in range(N):
             for j in range(1, d + 1):
@@ -252,19 +296,19 @@ class Transcription:
                 for k in range(1, d + 1):
                     Bc[i * d + k - 1, c] = self.C[k, j]
                 Iu[i, c], Iu[i + 1, c] = 1 - self.tau[j], self.tau[j]
-                fcol[c] = self.frac[i]
                 tc_all[c] = self.mesh_t[i] + self.tau[j] * self.frac[i]
             for k in range(1, d + 1):
                 Dm[i * d + k - 1, i] = self.D[k]
         self.t_col = tc_all
-        XM, XC = Xm.T, Xc.T            # (nx, N+1), (nx, nc)
-        ZM, ZC, UM = Zm.T, Zc.T, U.T
-        WM, WC = Wm.T, Wc.T
+        XM, XC = v["Xm"].T, v["Xc"].T            # (nx, N+1), (nx, nc)
+        ZM, ZC, UM = v["Zm"].T, v["Zc"].T, v["U"].T
+        WM, WC = v["Wm"].T, v["Wc"].T
         UC = ca.mtimes(UM, self._sp(Iu))
         Sel = np.zeros((N, nc))
         for i in range(N):
             Sel[i, i * d:(i + 1) * d] = 1.0
-        self._con("mesh", H - T * ca.DM(self.frac), 0.0, 0.0, 1.0, "s", self.mesh_t[:-1],
+        H, par = v["H"], v["par"]
+        self._con("mesh", H - v["T"] * ca.DM(self.frac), 0.0, 0.0, 1.0, "s", self.mesh_t[:-1],
                   "interval length")
         hinv = 1.0 / ca.mtimes(H.T, self._sp(Sel))  # (1, nc)
         XDOT = (ca.mtimes(XM, self._sp(A)) + ca.mtimes(XC, self._sp(Bc))) * ca.repmat(hinv, nx, 1)
@@ -276,133 +320,151 @@ class Transcription:
         UDC = ca.mtimes(UM, self._sp(Gd)) * ca.repmat(hinv, nu, 1)
         DYN, RWC, PC, BD = point_f.map(nc)(XC, XDOT, ZC, WC, UC, UDC, ca.repmat(par, 1, nc))
         RWM, PM = mesh_f.map(N + 1)(XM, ZM, WM, UM, ca.repmat(par, 1, N + 1))
-        RC, RM = RWC[:3, :], RWM[:3, :]
-        self._con("continuity", cont, 0.0, 0.0, 1.0, "", np.repeat(self.mesh_t[1:], nx),
-                  "state continuity")
-        self._con("dynamics", DYN, 0.0, 0.0, 1.0, "", np.repeat(tc_all, 2 * nq),
-                  "equations of motion")
-        self._con("pole", RC, 0.0, 0.0, 1.0, "", np.repeat(tc_all, 3), "elastica equations")
-        self._con("pole_mesh", RM, 0.0, 0.0, 1.0, "", np.repeat(self.mesh_t, 3),
-                  "elastica equations")
-        self._con("elliptic", ca.horzcat(RWM[3:, :], RWC[3:, :]), 0.0, 0.0, 1.0, "",
-                  np.repeat(np.concatenate([self.mesh_t, tc_all]), 4),
-                  "elliptic integral values")
-
-        # -- path constraints at all mesh and collocation points
         PA = ca.horzcat(PM, PC)
-        XA = ca.horzcat(XM, XC)
-        tall = np.concatenate([self.mesh_t, tc_all])
-        row = {n: PA[i, :] for i, n in enumerate(path_names)}
-        self._con("Rn", row["Rn"], lim.Rn_min, lim.pole_force_max, 1000.0, "N", tall,
-                  "pole normal force")
-        self._con("bending", row["max_bending"], None, lim.pole_moment_max, 1000.0, "N m", tall,
-                  "largest pole bending moment")
-        self._con("chord", row["chord"] / L, None, sp.release_chord_ratio, 1.0, "L", tall,
+        return dict(XM=XM, XC=XC, UM=UM, UC=UC, cont=cont, DYN=DYN, RWC=RWC, RWM=RWM, BD=BD,
+                    PA=PA, XA=ca.horzcat(XM, XC), Sel=Sel, tc=tc_all,
+                    tall=np.concatenate([self.mesh_t, tc_all]),
+                    row={n: PA[i, :] for i, n in enumerate(path_names)},
+                    end={n: PA[i, N] for i, n in enumerate(path_names)})
+
+    def _equations(self, v, pts):
+        """The model and the transcription: continuity, dynamics, pole, elliptic integrals."""
+        nx, nq = self.m.nx, self.m.nq
+        tc = pts["tc"]
+        self._con("continuity", pts["cont"], 0.0, 0.0, 1.0, "", np.repeat(self.mesh_t[1:], nx),
+                  "state continuity")
+        self._con("dynamics", pts["DYN"], 0.0, 0.0, 1.0, "", np.repeat(tc, 2 * nq),
+                  "equations of motion")
+        self._con("pole", pts["RWC"][:3, :], 0.0, 0.0, 1.0, "", np.repeat(tc, 3),
+                  "elastica equations")
+        self._con("pole_mesh", pts["RWM"][:3, :], 0.0, 0.0, 1.0, "", np.repeat(self.mesh_t, 3),
+                  "elastica equations")
+        self._con("elliptic", ca.horzcat(pts["RWM"][3:, :], pts["RWC"][3:, :]), 0.0, 0.0, 1.0,
+                  "", np.repeat(pts["tall"], 4), "elliptic integral values")
+
+    def _path_limits(self, v, pts):
+        """Limits on the pole, the ground, the joint angles and rates at every point."""
+        sp, lim, m = self.spec, self.spec.limits, self.m
+        nq, nu = m.nq, m.nu
+        row, tall, XA = pts["row"], pts["tall"], pts["XA"]
+        self._limit("Rn", "pole_force_max", row["Rn"], lim.Rn_min, lim.pole_force_max, 1000.0,
+                    tall)
+        self._limit("bending", "pole_moment_max", row["max_bending"], None, lim.pole_moment_max,
+                    1000.0, tall)
+        self._con("chord", row["chord"] / v["L"], None, sp.release_chord_ratio, 1.0, "L", tall,
                   "chord ratio")
-        self._con("ground", row["lowest_y"], GROUND_Y + lim.ground_clearance, None, 1.0, "m",
-                  tall, "lowest body point")
+        self._limit("ground", "ground_clearance", row["lowest_y"],
+                    GROUND_Y + lim.ground_clearance, None, 1.0, tall, "lowest body point")
+        names = m.joint_names
         for jj in range(1, nu):
             lo, hi = lim.theta_range(jj - 1)
-            self._con(f"theta{jj + 1}", XA[2 + jj, :], lo, hi, 1.0, "rad", tall,
-                      "shoulder angle" if jj == 1 else f"joint {jj + 1} angle")
-        self._con("beta", row["beta"] - row["beta"][0], lim.beta_min, lim.beta_max, 1.0, "rad",
-                  tall, "wrist angle change from take-off")
+            self._limit(f"theta{jj + 1}", "theta_min", XA[2 + jj, :], lo, hi, 1.0, tall,
+                        f"{names[jj]} angle")
+        self._limit("beta", "beta_min", row["beta"] - row["beta"][0], lim.beta_min,
+                    lim.beta_max, 1.0, tall)
         w = lim.omega_max
         for jj in range(nq - 2):
-            self._con(f"omega{jj}", XA[nq + 2 + jj, :], -w, w, 10.0, "rad/s", tall,
-                      "arm rotation rate" if jj == 0 else "shoulder angular velocity")
-        self._con("omega_beta", BD, -w, w, 10.0, "rad/s", tc_all, "wrist angular velocity")
+            self._limit(f"omega{jj}", "omega_max", XA[nq + 2 + jj, :], -w, w, 10.0, tall,
+                        "arm rotation rate" if jj == 0 else f"{names[jj]} angular velocity")
+        self._limit("omega_beta", "omega_max", pts["BD"], -w, w, 10.0, pts["tc"],
+                    "wrist angular velocity")
+
+    def _joint_limits(self, v, pts):
+        """Per joint: Hill-type torque-velocity and the torque rate."""
+        lim, m = self.spec.limits, self.m
+        nq, nu = m.nq, m.nu
+        UC, UM, tc = pts["UC"], pts["UM"], pts["tc"]
+        names = m.joint_names
         # joint powers: wrist M1 dbeta/dt, joint jj >= 1: M_jj dtheta_jj/dt
-        speeds = [BD] + [XC[nq + 2 + jj, :] for jj in range(1, nu)]
-        PW = ca.vertcat(*[UC[jj, :] * speeds[jj] for jj in range(nu)])   # (nu, nc)
+        self.speeds = [pts["BD"]] + [pts["XC"][nq + 2 + jj, :] for jj in range(1, nu)]
         # Hill-type torque-velocity, linear: M <= M0 (1 - w/w0) while the joint shortens (M w > 0);
         # lengthening, the torque bound M0 itself applies (no eccentric rise modelled)
+        hill, _ = limit_words("M{k}_omega0")
         for jj in range(nu):
             M0, w0 = lim.M_max[jj], lim.M_omega0[jj]
-            Mj, wj = UC[jj, :], speeds[jj]
-            nm = JOINT_NAMES.get(jj, f"joint {jj + 1}")
+            Mj, wj = UC[jj, :], self.speeds[jj]
             self._con(f"hill_pos{jj + 1}", Mj - M0 * (1 - wj / w0), None, 0.0, 100.0, "N m",
-                      tc_all, f"{nm} torque above its torque-velocity limit")
+                      tc, f"{names[jj]} {hill}")
             self._con(f"hill_neg{jj + 1}", -Mj - M0 * (1 + wj / w0), None, 0.0, 100.0, "N m",
-                      tc_all, f"{nm} torque above its torque-velocity limit")
+                      tc, f"{names[jj]} {hill}")
         # torque rate (activation dynamics): |dM/dt| <= dM_max on every interval
-        dfrac = 1.0 / H.T
+        dfrac = 1.0 / v["H"].T
+        rate, unit = limit_words("dM{k}_max")
         for jj in range(nu):
             dU = (UM[jj, 1:] - UM[jj, :-1]) * dfrac
-            nm = JOINT_NAMES.get(jj, f"joint {jj + 1}")
-            self._con(f"rate{jj + 1}", dU, -lim.dM_max[jj], lim.dM_max[jj], 1000.0, "N m/s",
-                      self.mesh_t[:-1], f"{nm} torque rate")
-        # positive work: P = P+ - P-, sum of int P+ dt bounded
-        self._con("power_split", PW - (Pp.T - Pn.T), 0.0, 0.0, 1000.0, "W",
-                  np.repeat(tc_all, nu), "joint power split")
-        wq = np.concatenate([self.Bq[1:] for i in range(N)])   # quadrature weights per h
-        HW = ca.mtimes(H.T, self._sp(Sel)) * ca.DM(wq).T        # (1, nc): h_i B_j
-        Wpos = ca.mtimes(HW, Pp)          # (1, nu) positive work per joint
-        Wneg = ca.mtimes(HW, Pn)
-        Wpos_total = ca.sum2(Wpos)
-        self.Wpos, self.Wneg = Wpos, Wneg
-        # elite vaulters add ~20 % of their take-off energy (above ground) by muscle work
-        E0 = row["E_total"][0] - m.chain.total_mass * G * GROUND_Y
-        self._con("work", Wpos_total - lim.work_fraction_max * E0, None, 0.0, 100.0, "J", 1.0,
-                  f"total positive joint work beyond {lim.work_fraction_max:.0%} of the take-off "
-                  "energy")
+            self._con(f"rate{jj + 1}", dU, -lim.dM_max[jj], lim.dM_max[jj], 1000.0, unit,
+                      self.mesh_t[:-1], f"{names[jj]} {rate}")
 
-        # -- release conditions at T
-        pe = {n: PA[i, N] for i, n in enumerate(path_names)}
-        xT = Xm[N, :].T
-        self._con("release_chord", pe["chord"] / L, sp.release_chord_ratio,
+    def _work_limit(self, v, pts):
+        """Positive joint work (P = P+ - P-, quadrature of P+) within the work limit."""
+        lim, m = self.spec.limits, self.m
+        N, nu = self.N, m.nu
+        UC, tc = pts["UC"], pts["tc"]
+        PW = ca.vertcat(*[UC[jj, :] * self.speeds[jj] for jj in range(nu)])   # (nu, nc)
+        self._con("power_split", PW - (v["Pp"].T - v["Pn"].T), 0.0, 0.0, 1000.0, "W",
+                  np.repeat(tc, nu), "joint power split")
+        wq = np.concatenate([self.Bq[1:] for i in range(N)])   # quadrature weights per h
+        HW = ca.mtimes(v["H"].T, self._sp(pts["Sel"])) * ca.DM(wq).T   # (1, nc): h_i B_j
+        self.Wpos = ca.mtimes(HW, v["Pp"])          # (1, nu) positive work per joint
+        self.Wneg = ca.mtimes(HW, v["Pn"])
+        self.Wpos_total = ca.sum2(self.Wpos)
+        # elite vaulters add ~20 % of their take-off energy (above ground) by muscle work
+        E0 = pts["row"]["E_total"][0] - m.chain.total_mass * G * GROUND_Y
+        self._con("work", self.Wpos_total - lim.work_fraction_max * E0, None, 0.0, 100.0, "J",
+                  1.0, f"total positive joint work beyond {lim.work_fraction_max:.0%} of the "
+                  "take-off energy")
+
+    def _release(self, v, pts):
+        """Release at T: the pole straight and near vertical, the body inverted, moving
+        towards the mat and up, the peak inside the bar zone."""
+        sp, lim = self.spec, self.spec.limits
+        pe, xT = pts["end"], v["Xm"][self.N, :].T
+        self._con("release_chord", pe["chord"] / v["L"], sp.release_chord_ratio,
                   sp.release_chord_ratio, 1.0, "L", 1.0, "chord ratio at release")
-        self._con("release_pole", pe["pole_angle"] - math.pi / 2, -lim.release_pole_angle_max,
-                  lim.release_pole_angle_max, 1.0, "rad", 1.0, "pole angle from vertical at release")
-        self._con("release_phi", xT[2], -lim.release_phi_max, lim.release_phi_max, 1.0, "rad", 1.0,
-                  "arm angle at release")
-        self._con("release_body", pe["body_angle"], lim.release_body_min, math.pi + 0.6, 1.0,
-                  "rad", 1.0, "body angle at release (inverted)")
+        self._limit("release_pole", "release_pole_angle_max", pe["pole_angle"] - math.pi / 2,
+                    -lim.release_pole_angle_max, lim.release_pole_angle_max, 1.0, 1.0)
+        self._limit("release_phi", "release_phi_max", xT[2], -lim.release_phi_max,
+                    lim.release_phi_max, 1.0, 1.0)
+        self._limit("release_body", "release_body_min", pe["body_angle"], lim.release_body_min,
+                    math.pi + 0.6, 1.0, 1.0)
         self._con("release_vx", pe["com_vx"], None, 0.0, 1.0, "m/s", 1.0,
                   "CoM horizontal velocity at release (towards the mat)")
         self._con("release_vy", pe["com_vy"], 0.0, None, 1.0, "m/s", 1.0,
                   "CoM vertical velocity at release")
-        vy = pe["com_vy"]
-        peak_h = pe["com_y"] + vy * vy / (2 * G) - GROUND_Y
-        peak_x = pe["com_x"] + pe["com_vx"] * vy / G
+        self.peak_h, self.peak_x, _ = peak(pe["com_x"], pe["com_y"], pe["com_vx"], pe["com_vy"])
         # 1 cm inside the bar zone, so that the re-simulated peak is inside too
-        self._con("peak_x", peak_x, lim.bar_x_min + BAR_MARGIN, lim.bar_x_max - BAR_MARGIN, 1.0,
-                  "m", 1.0, "peak position (bar zone)")
-        self.peak_h, self.peak_x = peak_h, peak_x
+        self._limit("peak_x", "bar_x_min", self.peak_x, lim.bar_x_min + BAR_MARGIN,
+                    lim.bar_x_max - BAR_MARGIN, 1.0, 1.0)
 
-        # -- objective (scaled to order one) + small torque-rate regularisation
-        reg = sum(ca.sumsqr((U[i + 1, :] - U[i, :]) / Mmax.reshape(1, -1)) for i in range(N))
+    def _objective(self, v, pts):
+        """The objective of ``OBJECTIVE_TERMS`` (scaled to order one) plus a small torque-rate
+        regularisation; in elastic mode the weighted sum of the slacks first."""
+        U, N = v["U"], self.N
+        J = OBJECTIVE_TERMS[self.spec.opt.objective](self, pts["end"])
+        reg = sum(ca.sumsqr((U[i + 1, :] - U[i, :]) / self.Mmax.reshape(1, -1))
+                  for i in range(N))
         reg = 1e-3 * reg / N
-        if o.objective == "max_height":
-            J = -peak_h
-        elif o.objective == "height_at_bar":
-            tb = (o.bar_x - pe["com_x"]) / pe["com_vx"]   # vx < 0 at release
-            J = -(pe["com_y"] + vy * tb - G * tb * tb / 2 - GROUND_Y)
-            self._con("bar_reach", tb, 0.0, None, 1.0, "s", 1.0, "time to reach the bar")
-        elif o.objective == "min_work":
-            J = Wpos_total / 1000.0
-            self._con("target", peak_h, o.target_height, None, 1.0, "m", 1.0,
-                      "peak height (target)")
-        else:  # pragma: no cover - validated by the problem loader
-            raise ValueError(o.objective)
         # tiny cost on P+ + P- removes the degenerate direction of the power split
-        split = 1e-4 * ca.sum2(Wpos + Wneg) / 1000.0
+        split = 1e-4 * ca.sum2(self.Wpos + self.Wneg) / 1000.0
         self.J = J + reg + split
-        if sp.elastic:
+        if self.spec.elastic:
             # feasibility phase: the weighted l1 sum of the limits' violations (exact penalty,
             # Nocedal & Wright 2006, 17.2; "elastic mode" as in SNOPT, Gill, Murray & Saunders,
             # SIAM Review 47, 2005), with the objective as a small tie-breaker
             viol = sum(ELASTIC_WEIGHTS.get(n, 1.0) * s for n, s in self._slacks)
             self.J = viol + 1e-3 * self.J
-        self.w = ca.vertcat(*[v["sym"] for v in self._vars])
+
+    def _assemble(self, v):
+        self.w = ca.vertcat(*[var["sym"] for var in self._vars])
         self.slack_f = ca.Function("slacks", [self.w],
                                    [ca.vertcat(0.0, *[s for _, s in self._slacks])])
-        self.lbw = np.concatenate([v["lb"] / v["scale"] for v in self._vars])
-        self.ubw = np.concatenate([v["ub"] / v["scale"] for v in self._vars])
+        self.lbw = np.concatenate([var["lb"] / var["scale"] for var in self._vars])
+        self.ubw = np.concatenate([var["ub"] / var["scale"] for var in self._vars])
         self.g = ca.vertcat(*self._g)
         self.lbg = np.concatenate(self._lbg)
         self.ubg = np.concatenate(self._ubg)
-        self.report_f = ca.Function("report", [self.w], [peak_h, peak_x, Wpos, Wneg, T])
+        self.report_f = ca.Function("report", [self.w], [self.peak_h, self.peak_x, self.Wpos,
+                                                         self.Wneg, v["T"]])
         self.g_f = ca.Function("g", [self.w], [self.g])
 
     # ------------------------------------------------------------------ packing
@@ -486,7 +548,7 @@ class Transcription:
             Mmax = self.spec.limits.M_max[jj]
             at = int(np.sum(np.abs(U[:, jj]) >= 0.995 * Mmax))
             if at >= max(2, U.shape[0] // 2):
-                nm = JOINT_NAMES.get(jj, f"joint {jj + 1}")
+                nm = self.m.joint_names[jj]
                 found.append((0, -1.0, f"{nm} torque at its limit ({Mmax:.0f} N m) at {at} of "
                                        f"{U.shape[0]} knots"))
         # bookkeeping equations (linear in w) are listed only when nothing else is violated

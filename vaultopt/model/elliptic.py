@@ -37,14 +37,10 @@ import casadi as ca
 N_DUPLICATIONS = 6
 
 
-def _sqrt(x):
-    return ca.sqrt(x)
-
-
 def _carlson_tail(x, y, z, rd_sum, fac, n):
     """Remaining duplication steps and Taylor corrections; returns (R_F, R_D)."""
     for _ in range(n):
-        sx, sy, sz = _sqrt(x), _sqrt(y), _sqrt(z)
+        sx, sy, sz = ca.sqrt(x), ca.sqrt(y), ca.sqrt(z)
         lam = sx * sy + sx * sz + sy * sz
         rd_sum = rd_sum + fac / (sz * (z + lam))
         fac = fac / 4.0
@@ -57,7 +53,7 @@ def _carlson_tail(x, y, z, rd_sum, fac, n):
     dz = -(dx + dy)
     e2 = dx * dy - dz * dz
     e3 = dx * dy * dz
-    rf = (1.0 - e2 / 10.0 + e3 / 14.0 + e2 * e2 / 24.0 - 3.0 * e2 * e3 / 44.0) / _sqrt(a)
+    rf = (1.0 - e2 / 10.0 + e3 / 14.0 + e2 * e2 / 24.0 - 3.0 * e2 * e3 / 44.0) / ca.sqrt(a)
     # R_D Taylor correction (DLMF 19.36.2)
     ad = (x + y + 3.0 * z) / 5.0
     X, Y = 1.0 - x / ad, 1.0 - y / ad
@@ -68,7 +64,7 @@ def _carlson_tail(x, y, z, rd_sum, fac, n):
     E5 = X * Y * Z * Z * Z
     series = (1.0 - 3.0 * E2 / 14.0 + E3 / 6.0 + 9.0 * E2 * E2 / 88.0 - 3.0 * E4 / 22.0
               - 9.0 * E2 * E3 / 52.0 + 3.0 * E5 / 26.0)
-    rd = 3.0 * rd_sum + fac * series / (ad * _sqrt(ad))
+    rd = 3.0 * rd_sum + fac * series / (ad * ca.sqrt(ad))
     return rf, rd
 
 
@@ -80,7 +76,7 @@ def carlson_legendre(s, c, k, n=N_DUPLICATIONS):
     c + 1 = s^2 / (1 - c) (both exact identities), so that the continuation past pi/2 keeps
     full precision up to |phi| -> pi.
     """
-    d = _sqrt(1.0 - k * k * s * s)
+    d = ca.sqrt(1.0 - k * k * s * s)
     neg = c < 0
     a_xy = ca.if_else(neg, s * s * (1.0 - k * k) / (d - c + (1 - neg)), c + d)
     a_xz = ca.if_else(neg, s * s / (1.0 - c), c + 1.0)

@@ -51,7 +51,7 @@ import numpy as np
 import scipy.special as sps
 from scipy.optimize import brentq
 
-from .elliptic import ellip_fd, ellip_KD, fd_partials
+from vaultopt.model.elliptic import ellip_fd, ellip_KD, fd_partials
 
 #: bounds of the pole unknowns used by solvers and the NLP. p = L sqrt(R/B) stays below 2 pi (the
 #: second Euler mode) on the fundamental, stable family: at M = 0 it rises from pi (straight) to
@@ -161,16 +161,15 @@ def _build_functions():
     out = pole_outputs(z, l, M, B, L, iEA)
     res_f = ca.Function("pole_residual", [z, par], [r], ["z", "par"], ["r"])
     out_f = ca.Function("pole_outputs", [z, par], [ca.vertcat(*[out[n] for n in OUTPUT_NAMES])])
-    res_q = res_f
     # fast_newton: the same Newton iteration, a leaner implementation (measured ~30 % faster
     # per call than "newton"); convergence is judged from the residual afterwards
-    newton = ca.rootfinder("pole_newton", "fast_newton", res_q,
+    newton = ca.rootfinder("pole_newton", "fast_newton", res_f,
                            {"abstol": 1e-12, "max_iter": 30, "error_on_fail": False})
     # one call from Python: Newton, then residual and outputs at the result
     z0, parm = ca.MX.sym("z0", 3), ca.MX.sym("par", 5)
     zs = newton(z0, parm)
     solve = ca.Function("pole_solve", [z0, parm],
-                        [zs, ca.norm_inf(res_q(zs, parm)), out_f(zs, parm)])
+                        [zs, ca.norm_inf(res_f(zs, parm)), out_f(zs, parm)])
     return res_f, out_f, solve
 
 
@@ -228,7 +227,7 @@ class PoleSolution:
 
 
 @dataclass
-class Pole:
+class PoleSolver:
     """Numerical front end of the elastica: warm-started Newton solves, shape, internal forces."""
 
     props: PoleProperties

@@ -20,8 +20,12 @@ import time
 
 import numpy as np
 
-from . import __version__
-from .compare import Run, joint_name, run_from_problem
+from vaultopt._version import __version__
+from vaultopt.model.torques import TorqueProfile
+from vaultopt.reporting.figures import figure_bytes
+from vaultopt.reporting.phases import phase_intervals
+from vaultopt.reporting.runs import Run, joint_name, run_from_problem
+from vaultopt.solve.workflows import simulate_problem
 
 COACH_JOINT = {1: "wrists (turning the pole top)", 2: "shoulders (angle between arms and body)"}
 
@@ -58,11 +62,10 @@ def hand_tuned_baseline(run: Run):
     if run.kind in ("simulate", "problem") and _same_profile(run.torques, prob.torques,
                                                             run.release_time_s):
         x0 = run.initial_state()
-        from .workflows import takeoff_state
         pp = run.pole_properties
         same_pole = pp is None or (math.isclose(pp.stiffness, prob.pole.stiffness) and
                                    math.isclose(pp.length, prob.pole.length))
-        if same_pole and np.allclose(x0, takeoff_state(prob)):
+        if same_pole and np.allclose(x0, prob.takeoff_state):
             return None, "this result is the problem's hand-tuned technique itself"
     return run_from_problem(prob, label="hand-tuned",
                             source=f"{run.source} (problem [torques])"), ""
@@ -80,7 +83,6 @@ def _profile(run: Run):
 def robustness_cases(profile, scale: float = SCALE, shift: float = SHIFT) -> list[dict]:
     """The perturbed torque profiles: each joint and all joints scaled by 1 ± scale, all shifted
     by ∓shift (earlier / later). For two joints: 8 cases."""
-    from .problem import TorqueProfile
     nj = profile.n_joints
     cases = []
     pct = round(scale * 100)
@@ -107,19 +109,16 @@ def robustness_cases(profile, scale: float = SCALE, shift: float = SHIFT) -> lis
 def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | None:
     """Re-simulate the solution with perturbed torques: dict(nominal=..., cases=[...]) with
     heights (m), losses (m, positive = lower) and outcomes; None if it cannot be re-simulated."""
-    import dataclasses
-    from .workflows import sim_options, simulate_problem
     prof = _profile(run)
     if run.problem is None or prof is None:
         return None
     pole, x0 = run.pole_properties, run.initial_state()
-    opts = sim_options(run.problem)
     # as the optimiser's verification: room for a release later than the nominal one
-    opts = dataclasses.replace(opts, t_max=max(opts.t_max, 1.5 * run.release_time_s))
+    t_max = max(run.problem.simulation.t_max, 1.5 * run.release_time_s)
     t0 = time.perf_counter()
 
     def sim(p):
-        s = simulate_problem(run.problem, torques=p, pole=pole, x0=x0, options=opts)
+        s = simulate_problem(run.problem, torques=p, pole=pole, x0=x0, t_max=t_max)
         h = s.summary.get("peak_height_m", float("nan"))
         return dict(peak_height_m=float(h) if s.released else None, outcome=s.outcome,
                     reason=s.reason, release_time_s=float(s.release_time),
@@ -273,7 +272,6 @@ th:first-child, td:first-child { text-align: left; }
 
 
 def _png_data_uri(fig, dpi=110) -> str:
-    from .figures import figure_bytes
     return "data:image/png;base64," + base64.b64encode(figure_bytes(fig, "png", dpi=dpi)).decode()
 
 
@@ -367,7 +365,6 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                 figs: dict, technique_file: str = "technique.csv", rate: float = 100.0,
                 notes=()) -> str:
     """The one-page report of ``run`` (HTML, figures embedded as PNG)."""
-    from .export import phase_intervals
     e = html.escape
     h = run.peak_height_m
     pts = run.decathlon_points

@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from .pole import Pole, PoleProperties
-from .vault import VaultModel
+from vaultopt.model.pole import PoleProperties, PoleSolver
+from vaultopt.model.vault import VaultModel
 
 
 @dataclass
@@ -70,7 +70,7 @@ def inverse_dynamics(model: VaultModel, pole: PoleProperties, x0, angles, t_end,
     # consistent algebraic start: Newton on the algebraic equations at t = 0
     s0 = model.segments[0]
     hands = np.array([xs0[0] + s0.com * np.sin(a0[0]), xs0[1] + s0.com * np.cos(a0[0])])
-    zp = Pole(pole).solve(float(np.hypot(*hands)), 0.0).z
+    zp = PoleSolver(pole).solve(float(np.hypot(*hands)), 0.0).z
     g = ca.Function("g", [za], [ca.substitute(dae["alg"], ca.vertcat(xs, t),
                                               ca.vertcat(ca.DM(xs0), 0.0))])
     root = ca.rootfinder("g0", "newton", g, {"abstol": 1e-10, "error_on_fail": False})

@@ -24,113 +24,18 @@ from pathlib import Path
 
 import numpy as np
 
-from . import results as res_io
-from .compare import Run
-from .vault import GROUND_Y
+from vaultopt.results import store as res_io
+from vaultopt.model.constants import GROUND_Y
+from vaultopt.reporting import figures as fg
+from vaultopt.reporting import report as rp
+from vaultopt.reporting.phases import phase_events, phase_of
+from vaultopt.reporting.runs import Run
 
 DEFAULT_RATE = 100.0  #: Hz
-
-PHASES = {
-    "bend": "from take-off to the maximum pole bend",
-    "recoil": "from the maximum bend until the pole stands vertical (or release)",
-    "past_vertical": "from the pole passing vertical until release",
-}
-
-EVENTS = {
-    "take-off": "the take-off: the model starts with the pole planted in the box",
-    "max_bend": "maximum pole bend (shortest distance box to hands)",
-    "pole_vertical": "the pole chord (box to hands) passes vertical",
-    "release": "the athlete lets go of the pole",
-    "peak": "the highest point of the centre of mass (after release)",
-}
-
 
 def safe_name(label: str) -> str:
     s = re.sub(r"[^A-Za-z0-9._-]+", "_", label).strip("._")
     return s or "run"
-
-
-# ============================================================================ phase events
-def _crossing(t, y, level):
-    """First time y reaches ``level`` from below (linear interpolation), or None."""
-    above = np.nonzero(y >= level)[0]
-    if above.size == 0:
-        return None
-    i = int(above[0])
-    if i == 0:
-        return float(t[0])
-    y0, y1 = y[i - 1], y[i]
-    f = (level - y0) / (y1 - y0) if y1 != y0 else 0.0
-    return float(t[i - 1] + f * (t[i] - t[i - 1]))
-
-
-def phase_events(run: Run) -> list[dict]:
-    """The events of the vault with their times: list of dict(event, time_s (None if not
-    reached), description, and the CoM height and chord ratio at that time when known)."""
-    t = run.t
-    T = run.release_time_s
-    out = [dict(event="take-off", time_s=0.0)]
-    if run.has("chord_ratio"):
-        out.append(dict(event="max_bend", time_s=float(t[int(np.argmin(run.col("chord_ratio")))])))
-    if run.has("pole_angle_rad"):
-        out.append(dict(event="pole_vertical",
-                        time_s=_crossing(t, run.col("pole_angle_rad"), math.pi / 2)))
-    out.append(dict(event="release", time_s=T))
-    if run.released:
-        out.append(dict(event="peak", time_s=T + run.time_to_peak_s))
-    else:
-        out.append(dict(event="peak", time_s=None))
-    for e in out:
-        e["description"] = EVENTS[e["event"]]
-        ts = e["time_s"]
-        if ts is None:
-            e["description"] += " — not reached" + (" before release"
-                                                   if e["event"] == "pole_vertical" else "")
-            continue
-        if e["event"] == "peak":
-            h = run.peak_height_m
-            e["com_height_m"] = h if math.isfinite(h) else None
-            e["com_x_m"] = run.peak_x_m
-        elif ts <= t[-1] + 1e-12:
-            e["com_height_m"] = float(np.interp(ts, t, run.col("com_y_m"))) - GROUND_Y
-            e["com_x_m"] = float(np.interp(ts, t, run.col("com_x_m")))
-            if run.has("chord_ratio"):
-                e["chord_ratio"] = float(np.interp(ts, t, run.col("chord_ratio")))
-    return out
-
-
-def event_time(events, name):
-    for e in events:
-        if e["event"] == name:
-            return e["time_s"]
-    return None
-
-
-def phase_of(times_s, events) -> np.ndarray:
-    """Phase name of each time (s) in the pole-support phase."""
-    t = np.asarray(times_s, float)
-    tb = event_time(events, "max_bend")
-    tv = event_time(events, "pole_vertical")
-    ph = np.full(t.shape, "bend", dtype=object)
-    if tb is not None:
-        ph[t >= tb - 1e-9] = "recoil"
-    if tv is not None:
-        ph[t >= tv - 1e-9] = "past_vertical"
-    return ph
-
-
-def phase_intervals(run: Run, events=None) -> list[tuple[str, float, float]]:
-    """(phase, start s, end s) of the pole-support phase."""
-    events = events or phase_events(run)
-    T = run.release_time_s
-    cuts = [("bend", 0.0)]
-    tb, tv = event_time(events, "max_bend"), event_time(events, "pole_vertical")
-    if tb is not None and 0.0 < tb < T:
-        cuts.append(("recoil", tb))
-    if tv is not None and (tb is None or tv > tb) and tv < T:
-        cuts.append(("past_vertical", tv))
-    return [(name, a, cuts[k + 1][1] if k + 1 < len(cuts) else T)
-            for k, (name, a) in enumerate(cuts)]
 
 
 # ============================================================================ technique CSV
@@ -254,8 +159,6 @@ def export_files(runs: list[Run], rate: float = DEFAULT_RATE, robustness: bool =
     """All files of ``vaultopt export`` (name -> str or bytes). ``runs[0]`` is the solution the
     report describes; the other runs, and the hand-tuned profile of its problem (simulated on
     the fly, when it differs from the solution), are what it is compared against."""
-    from . import figures as fg
-    from . import report as rp
     say = progress or (lambda msg: None)
     main = runs[0]
     files, per_run = {}, {}

@@ -1,8 +1,14 @@
 """`vaultopt optimise`: parsing and printing; the work is in optimise.py / workflows.py."""
 from __future__ import annotations
 
+import logging
 import sys
 from pathlib import Path
+
+from vaultopt.cli.errors import UserError
+from vaultopt.problem.parse import load_problem
+from vaultopt.results.writing import init_from_result, write_optimisation
+from vaultopt.solve.optimise import optimise
 
 
 def register(add):
@@ -16,21 +22,18 @@ def register(add):
 
 
 def cmd_optimise(a) -> int:
-    from . import workflows as wf
-    from .cli import UserError
-    from .optimise import optimise
-    from .problem import load_problem
     prob = load_problem(a.problem)
     out = Path(a.out) if a.out else Path("results") / prob.name
     if out.exists() and not a.force:
         raise UserError(f"{out}: already exists; not overwritten (use --force to replace it)")
-    init = wf.init_from_result(a.init, prob) if a.init else None
-    say = (lambda *args, **kw: None) if a.quiet else print
+    init = init_from_result(a.init, prob) if a.init else None
+    if not a.quiet:   # the optimiser's progress lines (logging, vaultopt.solve.optimise)
+        logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
     progress = None if a.quiet else (
         lambda it, h, inf: print(f"  iteration {it:4d}  height {h:7.3f} m  "
                                  f"infeasibility {inf:.1e}", flush=True))
-    res = optimise(prob, init=init, progress=progress, log=say)
-    wf.write_optimisation(prob, res, out, force=a.force, argv=sys.argv)
+    res = optimise(prob, init=init, progress=progress)
+    write_optimisation(prob, res, out, force=a.force, argv=sys.argv)
     s = res.sim.summary
     if res.converged:
         state, what = "converged", "optimal peak CoM height"

@@ -22,9 +22,16 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from . import compiled as compiled_mod
-from .pole import Pole, PoleProperties
-from .vault import GROUND_Y, VaultModel, decathlon_points, flight
+from vaultopt.model.constants import BAR_ZONE, G, GROUND_Y
+from vaultopt.model.flight import decathlon_points, flight
+from vaultopt.model.pole import PoleProperties, PoleSolver
+from vaultopt.model.torques import TorqueProfile
+from vaultopt.model.vault import VaultModel
+from vaultopt.problem.types import Simulation
+from vaultopt.solve import compiled as compiled_mod
+
+#: rad past vertical that the pole chord may rotate before release counts as a failure
+PAST_VERTICAL_MARGIN = 0.35
 
 #: outcomes of a simulated vault; only "valid" is a successful vault in the sense of thesis 6.1
 OUTCOMES = {
@@ -37,22 +44,6 @@ OUTCOMES = {
     "no_release": "the pole did not straighten within the simulated time",
     "integration_failure": "the integrator failed",
 }
-
-
-@dataclass
-class SimOptions:
-    """Simulation settings (SI units)."""
-
-    release_chord_ratio: float = 0.99
-    release_time: float | None = None
-    t_max: float = 2.5
-    method: str = "idas"              # "idas" | "rk4"
-    rk4_step: float = 0.02
-    rtol: float = 1e-10
-    atol: float = 1e-10
-    output_rate: float = 500.0         # Hz, at least
-    past_vertical_margin: float = 0.35  # rad past vertical before release counts as failure
-    bar_x: tuple = (-0.80, 0.0)
 
 
 @dataclass
@@ -71,39 +62,9 @@ class SimResult:
         return self.columns["time_s"]
 
 
-class PiecewiseLinear:
-    """Torques through knots (t_i, M_i), held constant before the first and after the last."""
-
-    def __init__(self, time, values):
-        self.time = np.asarray(time, float)
-        self.M = np.atleast_2d(np.asarray(values, float))
-        if self.M.shape[0] != self.time.size:
-            self.M = self.M.T
-
-    def value(self, t):
-        """Torques (N m) at t: shape (n_joints,) for a scalar, (n_joints, n) for an array."""
-        return np.array([np.interp(t, self.time, self.M[:, j]) for j in range(self.M.shape[1])])
-
-    def slope(self, t):
-        """Right-sided derivative (N m/s) at t: (n_joints,) or (n_joints, n)."""
-        tt = np.atleast_1d(np.asarray(t, float))
-        i = np.searchsorted(self.time, tt, side="right")
-        ok = (i > 0) & (i < self.time.size)
-        ic = np.clip(i, 1, max(1, self.time.size - 1))
-        if self.time.size < 2:
-            out = np.zeros((self.M.shape[1], tt.size))
-        else:
-            sl = (self.M[ic] - self.M[ic - 1]) / (self.time[ic] - self.time[ic - 1])[:, None]
-            out = np.where(ok[:, None], sl, 0.0).T
-        return out[:, 0] if np.ndim(t) == 0 else out
-
-
 def as_profile(torques, n_joints):
-    if torques is None:
-        return PiecewiseLinear([0.0], np.zeros((1, n_joints)))
-    if isinstance(torques, PiecewiseLinear):
-        return torques
-    return PiecewiseLinear(torques.time, torques.M)
+    """The torques as a TorqueProfile (None: no torque at any joint)."""
+    return TorqueProfile.zeros(n_joints) if torques is None else torques
 
 
 class Simulator:
@@ -168,13 +129,35 @@ class Simulator:
         return self._integrators[n_out]
 
     # ---------------------------------------------------------------------------------------
-    def run(self, pole: PoleProperties, x0, torques=None, options: SimOptions | None = None):
-        opt = options or SimOptions()
+    def run(self, pole: PoleProperties, x0, torques: TorqueProfile | None = None,
+            settings: Simulation | None = None, bar_zone=BAR_ZONE) -> "SimResult":
+        """Simulate one vault from take-off to release (or failure).
+
+        Parameters
+        ----------
+        pole : PoleProperties
+            Stiffness (N m^2), length (m), optional axial stiffness (N).
+        x0 : array_like, shape (nx,)
+            Take-off state (q, qd), ordered as ``VaultModel.state_names``.
+        torques : TorqueProfile, optional
+            Joint torques (N m); None: no torque.
+        settings : Simulation, optional
+            Release criterion, method, tolerances, output rate ([simulation] of a problem).
+        bar_zone : (float, float)
+            x range (m) in which the peak must lie for a valid vault.
+
+        Returns
+        -------
+        SimResult
+            The trajectory (SI columns), its outcome and summary numbers.
+        """
+        opt = settings or Simulation()
+        bar = tuple(bar_zone)
         m = self.model
         prof = as_profile(torques, m.nu)
         par = np.array([pole.stiffness, pole.length, pole.inv_axial])
         x0 = np.asarray(x0, float)
-        polesolver = Pole(pole)
+        polesolver = PoleSolver(pole)
         chord0 = self._chord(x0)
         sol0 = polesolver.solve(chord0, prof.value(0.0)[0])
         if not sol0.ok:
@@ -182,10 +165,10 @@ class Simulator:
                                  prof, par, np.zeros((self.nquad, 1)))
             return self._finish(cols, "no_pole_solution",
                                 f"no compressive pole solution at take-off: {sol0.message}",
-                                0.0, False, pole, opt)
+                                0.0, False, pole, opt, bar)
         if opt.method == "rk4":
-            return self._run_rk4(polesolver, pole, x0, sol0.z, prof, par, opt)
-        res = self._run_idas(pole, x0, sol0.z, prof, par, opt)
+            return self._run_rk4(polesolver, pole, x0, sol0.z, prof, par, opt, bar)
+        res = self._run_idas(pole, x0, sol0.z, prof, par, opt, bar)
         res.summary["integrator"] = ("idas, compiled" if self.compiled else
                                      f"idas (compiled unavailable: {self.compiled_error})"
                                      if self.compiled_error else "idas")
@@ -234,7 +217,7 @@ class Simulator:
         tg = ta + h * np.linspace(0.0, 1.0, n_out + 1)[1:]
         return tg, np.asarray(res["xf"]), np.asarray(res["zf"]), np.asarray(res["qf"])
 
-    def _run_idas(self, pole, x0, z0, prof, par, opt):
+    def _run_idas(self, pole, x0, z0, prof, par, opt, bar):
         m = self.model
         L = pole.length
         t_end = opt.release_time if opt.release_time is not None else opt.t_max
@@ -268,7 +251,7 @@ class Simulator:
                 break
             tg, X, Z, Qd = seg
             Qd = Qd + qacc[:, None]
-            u = prof.value(tg).reshape(m.nu, -1)
+            u = prof.value(tg).T
             E = np.asarray(self._map(m.events_f, tg.size)(X, Z, u,
                                                            np.tile(par[:, None], tg.size)))
             ev = self._events(E, ie, opt)
@@ -301,25 +284,14 @@ class Simulator:
                           f"until t_max = {opt.t_max} s")
         cols = self._columns(np.array(ts), np.array(xs).T, np.array(zs).T, prof, par,
                              np.array(qs).T)
-        return self._finish(cols, outcome, reason, ts[-1], released, pole, opt)
+        return self._finish(cols, outcome, reason, ts[-1], released, pole, opt, bar)
 
     def _chord_rates(self, x, xd=None):
-        """Chord l (m), its rate (m/s) and, given xdot, its acceleration (m/s^2)."""
-        s0 = self.model.segments[0]
-        nq = self.model.nq
-        c, s_ = math.cos(x[2]), math.sin(x[2])
-        w = x[nq + 2]
-        hx, hy = x[0] + s0.com * s_, x[1] + s0.com * c
-        vx, vy = x[nq] + s0.com * c * w, x[nq + 1] - s0.com * s_ * w
-        l = math.hypot(hx, hy)
-        ld = (hx * vx + hy * vy) / l
-        if xd is None:
-            return l, ld, 0.0
-        a = xd[nq + 2]
-        ax = xd[nq] + s0.com * (c * a - s_ * w * w)
-        ay = xd[nq + 1] - s0.com * (s_ * a + c * w * w)
-        ldd = (vx * vx + vy * vy + hx * ax + hy * ay) / l - ld * ld / l
-        return l, ld, ldd
+        """Chord l (m), its rate (m/s) and, given xdot, its acceleration (m/s^2)
+        (``VaultModel.chord_f``)."""
+        l, ld, ldd = (float(v) for v in self.model.chord_f(x, np.zeros(self.model.nx)
+                                                          if xd is None else xd))
+        return l, ld, (0.0 if xd is None else ldd)
 
     def _time_to_chord(self, x, z, u, par, target):
         """Predicted time (s) until the chord reaches ``target``: quadratic in t (inf if never)."""
@@ -373,7 +345,7 @@ class Simulator:
             bad = ~np.all(np.isfinite(E), axis=0)
             tension = (E[ie["Rn_N"]] < 0.0) | (E[ie["pole_xh_nondim"]] <= 0.0)
             ground = E[ie["lowest_y_m"]] < GROUND_Y
-            past = E[ie["pole_angle_rad"]] > math.pi / 2 + opt.past_vertical_margin
+            past = E[ie["pole_angle_rad"]] > math.pi / 2 + PAST_VERTICAL_MARGIN
             rel = (E[ie["chord_ratio"]] >= opt.release_chord_ratio if opt.release_time is None
                    else np.zeros(E.shape[1], bool))
         hit = np.flatnonzero(bad | tension | ground | past | rel)
@@ -397,7 +369,7 @@ class Simulator:
         return i, "release", ""
 
     # ---------------------------------------------------------------------------------------
-    def _run_rk4(self, polesolver, pole, x0, z0, prof, par, opt):
+    def _run_rk4(self, polesolver, pole, x0, z0, prof, par, opt, bar):
         m = self.model
         h = opt.rk4_step
         t_end = opt.release_time if opt.release_time is not None else opt.t_max
@@ -482,16 +454,16 @@ class Simulator:
                 outcome, reason = "no_release", "the pole did not straighten before t_max"
         cols = self._columns(np.array(ts), np.array(xs).T, np.array(zs).T, prof, par,
                              np.array(qs).T)
-        return self._finish(cols, outcome, reason, ts[-1], released, pole, opt)
+        return self._finish(cols, outcome, reason, ts[-1], released, pole, opt, bar)
 
     # ---------------------------------------------------------------------------------------
     def _columns(self, t, X, Z, prof, par, W):
         m = self.model
-        u = prof.value(t).reshape(m.nu, -1)
+        u = prof.value(t).T
         # torque rates from the left (the interval a sample belongs to), so that the last row,
         # at release, is not given the zero rate of the torques held after the last knot
-        ud = np.where(t > 0, prof.slope(np.maximum(t - 1e-12, 0.0)),
-                      prof.slope(t)).reshape(m.nu, -1)
+        ud = np.where((t > 0)[:, None], prof.slope(np.maximum(t - 1e-12, 0.0)),
+                      prof.slope(t)).T
         n = t.size
         Y = np.asarray(self._map(m.outputs_f, n)(X, Z, u, ud, np.tile(par[:, None], n)))
         cols = {"time_s": t}
@@ -508,9 +480,9 @@ class Simulator:
                 [[0.0], np.cumsum(0.5 * (Pp[1:] + Pp[:-1]) * np.diff(t))])
         return cols
 
-    def _finish(self, cols, outcome, reason, t_rel, released, pole, opt):
+    def _finish(self, cols, outcome, reason, t_rel, released, pole, opt, bar):
         m = self.model
-        summ = summarise(cols, m, pole, released, opt)
+        summ = summarise(cols, m, pole, released, bar)
         if released:
             if summ["com_vx_release_mps"] > 0.0:
                 outcome = "thrown_back"
@@ -519,7 +491,7 @@ class Simulator:
             elif not summ["in_bar_zone"]:
                 outcome = "peak_outside_bar_zone"
                 reason = (f"the peak lies at x = {summ['peak_x_m']:+.2f} m, outside the bar zone "
-                          f"[{opt.bar_x[0]:.2f}, {opt.bar_x[1]:.2f}] m")
+                          f"[{bar[0]:.2f}, {bar[1]:.2f}] m")
             else:
                 outcome, reason = "valid", OUTCOMES["valid"]
         summ["outcome"], summ["outcome_reason"] = outcome, reason
@@ -531,11 +503,11 @@ class _PoleLost(Exception):
     pass
 
 
-def summarise(cols, model, pole, released, opt):
+def summarise(cols, model, pole, released, bar_zone=BAR_ZONE):
     """Summary numbers of a trajectory: flight, works, powers, extreme pole loads, energies."""
     last = {k: float(v[-1]) for k, v in cols.items()}
     fl = flight(last["com_x_m"], last["com_y_m"], last["com_vx_mps"], last["com_vy_mps"],
-                last["y1_m"], last["vy1_mps"], bar_x=opt.bar_x)
+                last["y1_m"], last["vy1_mps"], bar_x=bar_zone)
     if not released:
         fl = dict(peak_height_m=float("nan"), peak_x_m=float("nan"), time_to_peak_s=float("nan"),
                   in_bar_zone=False, peak_height_arms_m=float("nan"))
@@ -544,8 +516,8 @@ def summarise(cols, model, pole, released, opt):
     balance = cols["E_total_J"] - sum(cols[f"W{j + 1}_J"] for j in range(model.nu)) - E0
     M_total = model.chain.total_mass
     # energy above ground for the efficiency ratio (thesis 3.2)
-    E_in = E0 - M_total * 9.81 * GROUND_Y + W
-    eff = (M_total * 9.81 * fl["peak_height_m"] / E_in) if released else float("nan")
+    E_in = E0 - M_total * G * GROUND_Y + W
+    eff = (M_total * G * fl["peak_height_m"] / E_in) if released else float("nan")
     s = dict(peak_height_m=fl["peak_height_m"], peak_x_m=fl["peak_x_m"],
              peak_height_arms_m=fl.get("peak_height_arms_m", float("nan")),
              time_to_peak_s=fl["time_to_peak_s"], in_bar_zone=fl["in_bar_zone"],

@@ -6,7 +6,7 @@ Every function takes *runs* (objects with ``label``, ``trajectory``, ``summary``
 of :class:`vaultopt.compare.Run`) and returns a ``matplotlib.figure.Figure`` (no pyplot state);
 :func:`figure_bytes` / :func:`figure_files` render them (PNG plus SVG or PDF) for the atomic
 result writer. No physics here: the drawing uses trajectory columns, and the pole shape comes from
-the model's own pole solver (:class:`vaultopt.pole.Pole`).
+the model's own pole solver (:class:`vaultopt.model.pole.PoleSolver`).
 
 Coordinates (erratum 9): origin at the pole tip in the box, ground at y = 0.20 m, the athlete
 moves towards −x, the bar zone is x in [−0.80, 0] m.
@@ -26,8 +26,9 @@ import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
-from .athlete import G  # noqa: E402  (m/s^2, for the drawn flight parabola)
-from .vault import GROUND_Y  # noqa: E402  (m, ground level above the origin, erratum 9)
+from vaultopt.model.athlete import REIJNE2016_SEGMENTS  # noqa: E402
+from vaultopt.model.constants import G, GROUND_Y  # noqa: E402
+from vaultopt.model.pole import PoleSolver  # noqa: E402
 
 RC = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 8,
       "xtick.labelsize": 8, "ytick.labelsize": 8, "axes.grid": True, "grid.alpha": 0.3,
@@ -103,7 +104,6 @@ def _segments(run):
     seg = getattr(run, "segments", None)
     if seg:
         return seg
-    from .athlete import REIJNE2016_SEGMENTS
     return REIJNE2016_SEGMENTS
 
 
@@ -138,8 +138,7 @@ class PoleShapes:
         self.props = getattr(run, "pole_properties", None)
         self._pole = None
         if self.props is not None:
-            from .pole import Pole
-            self._pole = Pole(self.props)
+            self._pole = PoleSolver(self.props)
         self._cache = {}
 
     def __call__(self, i: int):

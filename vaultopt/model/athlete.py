@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-G = 9.81  #: gravitational acceleration (m/s^2), as in the thesis
+from vaultopt.model.constants import G
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,25 @@ REIJNE2016_SEGMENTS = (Segment("arms", 20.0, 2.96, 0.75, 0.40),
                        Segment("body", 50.0, 5.67, 1.10, 0.40))
 
 
+def hand_position(arms: Segment, x1, y1, phi):
+    """The hands (pole top), (x, y) in m: arms' CoM + com1 (sin phi, cos phi) (eq. 4.3-4.4,
+    deviation D1). Floats or CasADi expressions."""
+    return x1 + arms.com * ca.sin(phi), y1 + arms.com * ca.cos(phi)
+
+
+#: anatomical names of the joint between two segments, by the segments' names
+_JOINT_BY_SEGMENTS = {("arms", "body"): "shoulder", ("arms", "trunk"): "shoulder",
+                      ("arms", "torso"): "shoulder", ("trunk", "thighs"): "hip",
+                      ("torso", "thighs"): "hip", ("thighs", "shanks"): "knee",
+                      ("body", "legs"): "hip", ("trunk", "legs"): "hip"}
+
+
+def joint_name(proximal: str, distal: str) -> str:
+    """Name of the joint between two segments: anatomical where known ("shoulder", "hip",
+    "knee"), else "<proximal>-<distal>"."""
+    return _JOINT_BY_SEGMENTS.get((proximal, distal), f"{proximal}-{distal}")
+
+
 class Chain:
     """Symbolic kinematics and TMT dynamics of a planar open chain hanging from the hands."""
 
@@ -60,6 +79,9 @@ class Chain:
         self.n_seg = len(self.segments)
         self.nq = self.n_seg + 2
         self.total_mass = sum(s.mass for s in self.segments)
+        #: joint k-1 is driven by the torque M<k>: the wrist, then one per pair of segments
+        self.joint_names = ["wrist"] + [joint_name(a.name, b.name) for a, b in
+                                        zip(self.segments[:-1], self.segments[1:])]
 
     # -- kinematics ------------------------------------------------------------------------
     def angles(self, q):
@@ -75,7 +97,7 @@ class Chain:
         e = [ca.vertcat(ca.sin(aj), ca.cos(aj)) for aj in a]
         s0 = self.segments[0]
         cm = [ca.vertcat(q[0], q[1])]
-        prox = [cm[0] + s0.com * e[0]]
+        prox = [ca.vertcat(*hand_position(s0, q[0], q[1], q[2]))]
         dist = [prox[0] - s0.length * e[0]]
         for j in range(1, self.n_seg):
             sj = self.segments[j]

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
+from vaultopt._version import __version__
 
 MARKER = "result.json"
 

@@ -1,0 +1,10 @@
+"""Physical constants and the coordinate conventions of the model (docs/model.md).
+
+The origin is the pole tip in the box, 0.20 m below ground (deviation D9); X runs along the
+runway away from the landing mat, Y up.
+"""
+G = 9.81  #: gravitational acceleration (m/s^2), as in the thesis
+GROUND_Y = 0.20  #: ground level (m above the origin, the pole tip in the box; deviation D9)
+#: default bar zone (m): the peak may lie from above the back of the box (x = 0) to 0.80 m
+#: towards the mat (deviation D9)
+BAR_ZONE = (-0.80, 0.0)

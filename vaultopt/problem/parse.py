@@ -1,0 +1,267 @@
+"""Reading problem files: TOML -> a validated :class:`~vaultopt.problem.types.Problem`.
+
+Every problem in a file raises :class:`~vaultopt.problem.validate.ProblemError` with one line
+naming the file, the dotted key and what is wrong, e.g.
+``problems/x.toml: pole.stiffness: must be > 0 (got -5.0)``. List indices in keys are 0-based
+(``athlete.segments[1]`` is the second segment). The optional sections are read from the
+settings tables of ``tables.py``.
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from typing import Mapping
+
+import numpy as np
+
+from vaultopt.model.athlete import Segment
+from vaultopt.model.pole import PoleProperties
+from vaultopt.model.torques import TorqueProfile
+from vaultopt.problem.tables import (LIMITS, OBJECTIVE_TABLE, OPTIMISATION, SIMULATION,
+                                     TAKEOFF_KEYS, Setting, limit_keys)
+from vaultopt.problem.torques_csv import check_times, load_torques_csv
+from vaultopt.problem.types import (Athlete, Limits, Optimisation, Problem, Simulation, Takeoff,
+                                    hand_position)
+from vaultopt.problem.validate import Bad, ProblemError, Table, describe
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+
+TOP_KEYS = ("name", "description", "athlete", "pole", "takeoff", "torques", "simulation",
+             "limits", "optimisation")
+_SEGMENT_KEYS = ("name", "mass", "inertia", "length", "com")
+_POLE_KEYS = ("length", "stiffness", "axial_stiffness")
+
+
+def _section(top: Table, name: str, required: bool):
+    if name not in top:
+        if required:
+            raise Bad(name, "required section missing")
+        return None
+    v = top.data[name]
+    if not isinstance(v, Mapping):
+        raise Bad(name, f"must be a table [{name}] (got {describe(v)})")
+    return v
+
+
+def _parse_athlete(d) -> Athlete:
+    t = Table(d, "athlete", ("segments",))
+    segs = t.array("segments")
+    if len(segs) < 2:
+        raise Bad("athlete.segments", f"must have at least 2 segments (got {len(segs)})")
+    out, seen = [], set()
+    for i, sd in enumerate(segs):
+        key = f"athlete.segments[{i}]"
+        s = Table(sd, key, _SEGMENT_KEYS)
+        name = s.string("name", nonempty=True)
+        if name in seen:
+            raise Bad(s.k("name"), f"duplicate segment name {name!r}")
+        seen.add(name)
+        mass = s.number("mass", gt=0)
+        inertia = s.number("inertia", gt=0)
+        length = s.number("length", gt=0)
+        com = s.number("com", gt=0)
+        if not com < length:
+            raise Bad(s.k("com"), f"must be < the segment length {length!r} (got {com!r})")
+        out.append(Segment(name, mass, inertia, length, com))
+    return Athlete(tuple(out))
+
+
+def _parse_pole(d) -> PoleProperties:
+    t = Table(d, "pole", _POLE_KEYS)
+    length = t.number("length", gt=0)
+    stiffness = t.number("stiffness", gt=0)
+    axial = t.number("axial_stiffness", None, gt=0)
+    return PoleProperties(stiffness=stiffness, length=length, axial_stiffness=axial)
+
+
+def _parse_takeoff(d, n_segments: int) -> Takeoff:
+    t = Table(d, "takeoff", TAKEOFF_KEYS)
+    x, y, phi = t.number("x"), t.number("y"), t.number("phi")
+    theta = t.per_joint("theta", n_segments - 1)
+    vx, vy, dphi = t.number("vx"), t.number("vy"), t.number("dphi")
+    dtheta = t.per_joint("dtheta", n_segments - 1)
+    return Takeoff(x, y, phi, theta, vx, vy, dphi, dtheta)
+
+
+def _parse_torques(d, n_joints: int, base_dir: str) -> TorqueProfile:
+    mk = [f"M{k}" for k in range(1, n_joints + 1)]
+    t = Table(d, "torques", ["time", *mk, "file"])
+    if "file" in t:
+        for k in t.data:
+            if k != "file":
+                raise Bad(t.k(k), "not allowed together with torques.file")
+        fname = t.string("file", nonempty=True)
+        path = fname if os.path.isabs(fname) else os.path.join(base_dir, fname)
+        try:
+            return load_torques_csv(path, n_joints=n_joints)
+        except ProblemError as e:
+            raise Bad("torques.file", str(e)) from None
+    time = t.numbers("time", min_len=1)
+    check_times(time, t.k("time"))
+    cols = []
+    for name in mk:
+        m = t.numbers(name)
+        if len(m) != len(time):
+            raise Bad(t.k(name), f"must have the same length as torques.time ({len(time)}) "
+                                  f"(got {len(m)})")
+        cols.append(m)
+    return TorqueProfile(np.array(time), np.column_stack(cols))
+
+
+def read_setting(t: Table, s: Setting, n_joints: int = 2):
+    """The value of one settings-table row from a section being read (validated)."""
+    if s.kind == "number":
+        return t.number(s.key, s.default, **s.rng)
+    if s.kind == "integer":
+        return t.integer(s.key, s.default, **s.rng)
+    if s.kind == "bool":
+        return t.boolean(s.key, s.default)
+    if s.kind == "choice":
+        return t.choice(s.key, s.choices, s.default)
+    if s.kind == "bounds":
+        return t.bounds(s.key, s.default, **s.rng)
+    if s.kind == "joint_range":
+        return t.per_joint(s.key, n_joints - 1, s.default, broadcast=True)
+    if s.kind == "per_joint":
+        return tuple(t.number(s.key.format(k=k), s.default[min(k, 2) - 1], **s.rng)
+                     for k in range(1, n_joints + 1))
+    if s.kind == "list":
+        return _free_list(t, s)
+    raise AssertionError(s.kind)  # pragma: no cover - the tables use the kinds above
+
+
+def _free_list(t: Table, s: Setting) -> tuple:
+    raw = t.array(s.key, list(s.default))
+    out = []
+    for i, f in enumerate(raw):
+        key = f"{t.k(s.key)}[{i}]"
+        if not isinstance(f, str):
+            raise Bad(key, f"must be a string (got {describe(f)})")
+        if f not in s.choices:
+            opts = ", ".join(f"'{o}'" for o in s.choices)
+            raise Bad(key, f"must be one of {opts} (got {f!r})")
+        if f in out:
+            raise Bad(key, f"duplicate entry {f!r}")
+        out.append(f)
+    return tuple(out)
+
+
+def _parse_simulation(d) -> Simulation:
+    t = Table(d if d is not None else {}, "simulation", [s.key for s in SIMULATION])
+    s = Simulation(**{row.key: read_setting(t, row) for row in SIMULATION})
+    if s.release_time is not None and s.release_time > s.t_max:
+        raise Bad("simulation.release_time",
+                  f"must be <= simulation.t_max ({s.t_max!r}) (got {s.release_time!r})")
+    if s.rk4_step > s.t_max:
+        raise Bad("simulation.rk4_step",
+                  f"must be <= simulation.t_max ({s.t_max!r}) (got {s.rk4_step!r})")
+    return s
+
+
+def parse_limits(d, n_joints: int) -> Limits:
+    """[limits] (None: all defaults) for an athlete with ``n_joints`` joints."""
+    t = Table(d if d is not None else {}, "limits", limit_keys(n_joints))
+    lim = Limits(**{row.key.replace("{k}", ""): read_setting(t, row, n_joints)
+                    for row in LIMITS})
+    for j in range(n_joints - 1):
+        lo, hi = lim.theta_range(j)
+        if lo > hi:
+            sfx = f"[{j}]" if isinstance(lim.theta_min, tuple) or isinstance(lim.theta_max,
+                                                                             tuple) else ""
+            raise Bad(f"limits.theta_min{sfx}",
+                      f"must be <= limits.theta_max{sfx} (got {lo!r} > {hi!r})")
+    for a, b in (("beta_min", "beta_max"), ("bar_x_min", "bar_x_max")):
+        lo, hi = getattr(lim, a), getattr(lim, b)
+        if lo > hi:
+            raise Bad(f"limits.{a}", f"must be <= limits.{b} (got {lo!r} > {hi!r})")
+    return lim
+
+
+def _parse_optimisation(d, limits: Limits, chord: float) -> Optimisation:
+    t = Table(d if d is not None else {}, "optimisation", [s.key for s in OPTIMISATION])
+    o = Optimisation(**{row.key: read_setting(t, row) for row in OPTIMISATION})
+    if o.T_min > o.T_max:
+        raise Bad("optimisation.T_min",
+                  f"must be <= optimisation.T_max (got {o.T_min!r} > {o.T_max!r})")
+    objective = next(ob for ob in OBJECTIVE_TABLE if ob.name == o.objective)
+    for need in objective.requires:
+        if getattr(o, need) is None:
+            raise Bad(f"optimisation.{need}", f"required when optimisation.objective is "
+                                              f"'{o.objective}'")
+    if o.bar_x is not None and not limits.bar_x_min <= o.bar_x <= limits.bar_x_max:
+        raise Bad("optimisation.bar_x", f"must lie in [limits.bar_x_min, limits.bar_x_max] = "
+                                        f"[{limits.bar_x_min!r}, {limits.bar_x_max!r}] "
+                                        f"(got {o.bar_x!r})")
+    for f in o.free:
+        if getattr(o, f"{f}_bounds") is None:
+            raise Bad(f"optimisation.{f}_bounds", f"required when '{f}' is in optimisation.free")
+    if o.length_bounds is not None and o.length_bounds[0] < chord:
+        raise Bad("optimisation.length_bounds",
+                  f"lower bound {o.length_bounds[0]!r} m is shorter than the take-off chord "
+                  f"{chord:.4f} m")
+    return o
+
+
+def _build(d, file: str, source_text: str | None) -> Problem:
+    top = Table(d, "", TOP_KEYS, what="table (the whole file)")
+    name = top.string("name", nonempty=True)
+    description = top.string("description", "")
+    athlete = _parse_athlete(_section(top, "athlete", True))
+    pole = _parse_pole(_section(top, "pole", True))
+    takeoff = _parse_takeoff(_section(top, "takeoff", True), athlete.n_segments)
+    hx, hy = hand_position(athlete, takeoff)
+    chord = math.hypot(hx, hy)
+    if pole.length < chord:
+        raise Bad("pole.length", f"{pole.length!r} m is shorter than the take-off chord "
+                                  f"{chord:.4f} m (hands at ({hx:.4f}, {hy:.4f}) from "
+                                  f"takeoff.x, takeoff.y, takeoff.phi, athlete.segments[0].com)")
+    td = _section(top, "torques", False)
+    base_dir = os.path.dirname(file) if not file.startswith("<") else ""
+    torques = None if td is None else _parse_torques(td, athlete.n_joints, base_dir)
+    simulation = _parse_simulation(_section(top, "simulation", False))
+    limits = parse_limits(_section(top, "limits", False), athlete.n_joints)
+    optimisation = _parse_optimisation(_section(top, "optimisation", False), limits, chord)
+    return Problem(name=name, description=description, athlete=athlete, pole=pole,
+                   takeoff=takeoff, torques=torques, simulation=simulation, limits=limits,
+                   optimisation=optimisation, path=file, source_text=source_text)
+
+
+def problem_from_dict(d: Mapping, path: str | os.PathLike = "<dict>", *,
+                      source_text: str | None = None) -> Problem:
+    """Validate a TOML-shaped dict (as from ``tomllib``) into a Problem.
+
+    ``path`` names the source in error messages (and is the base directory of a relative
+    ``torques.file``). Raises ProblemError on the first problem found. Arrays may be lists,
+    tuples or numpy arrays; numbers may be Python or numpy scalars (never bool).
+    """
+    file = os.fspath(path)
+    try:
+        return _build(d, file, source_text)
+    except Bad as e:
+        raise ProblemError(file, e.key, e.reason) from None
+
+
+def load_problem(path: str | os.PathLike) -> Problem:
+    """Read and validate a problem TOML file. Raises ProblemError (one-line message)."""
+    file = os.fspath(path)
+    try:
+        with open(file, "rb") as fh:
+            raw = fh.read()
+    except FileNotFoundError:
+        raise ProblemError(file, None, "file not found") from None
+    except OSError as e:
+        raise ProblemError(file, None, f"cannot read file ({e.strerror or e})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ProblemError(file, None, f"not UTF-8 text ({e.reason} at byte {e.start})") from None
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ProblemError(file, None, f"TOML syntax error: {e}") from None
+    return problem_from_dict(d, file, source_text=text)

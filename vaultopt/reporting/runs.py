@@ -1,0 +1,282 @@
+"""Runs: the vaults that compare, export and the report work on (the reporting data model).
+
+A run is a result directory written by ``vaultopt simulate`` or ``vaultopt optimise`` (read with
+:func:`vaultopt.results.load_result`), or a problem file simulated on the fly with its own
+torque profile. No physics here: the numbers come from the result's summary
+(``solve.simulate.summarise`` keys) and its trajectory.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vaultopt.model.constants import BAR_ZONE, G
+from vaultopt.model.flight import decathlon_points
+from vaultopt.model.athlete import REIJNE2016_SEGMENTS, Chain
+from vaultopt.model.pole import PoleProperties
+from vaultopt.model.torques import TorqueProfile
+from vaultopt.problem.parse import load_problem, problem_from_dict
+from vaultopt.problem.validate import ProblemError
+from vaultopt.results import store as res_io
+from vaultopt.results.writing import simulation_summary, trajectory_columns
+from vaultopt.solve.workflows import simulate_problem
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+
+def joint_name(j: int, segments=REIJNE2016_SEGMENTS) -> str:
+    """Name of joint j (1-based, the torque M<j>) of an athlete: "wrist", then from the
+    segment names ("shoulder", "hip", "knee"; ``model.athlete.joint_name``)."""
+    names = Chain(segments).joint_names
+    return names[j - 1] if 1 <= j <= len(names) else f"joint {j}"
+
+
+@dataclass
+class Run:
+    """One vault to compare or export: a result directory or a problem simulated on the fly.
+
+    ``kind`` is "simulate", "optimise" or "problem" (simulated on the fly); ``summary`` and
+    ``trajectory`` as in :class:`vaultopt.results.Result` (SI, unit in every column name);
+    ``problem`` the validated problem (None if it could not be read); ``torques`` the profile that
+    produced the trajectory (torques.csv, else the problem's). ``notes`` collects warnings.
+    """
+
+    label: str
+    source: str
+    kind: str
+    summary: dict
+    trajectory: dict
+    problem: object | None = None
+    torques: object | None = None
+    result: object | None = None
+    meta: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+
+    # -- numbers -----------------------------------------------------------------------------
+    def get(self, key, default=None):
+        v = self.summary.get(key, default)
+        if isinstance(v, float) and not math.isfinite(v):
+            return default
+        return v
+
+    @property
+    def peak_height_m(self) -> float:
+        """Peak CoM height above ground (m); an optimiser's re-simulated value when present."""
+        v = self.get("resimulated_peak_height_m")
+        if v is None:
+            v = self.get("peak_height_m")
+        return float("nan") if v is None else float(v)
+
+    @property
+    def decathlon_points(self):
+        v = self.get("decathlon_points")
+        if v is not None and self.get("resimulated_peak_height_m") is None:
+            return int(v)
+        h = self.peak_height_m
+        if not math.isfinite(h):
+            return None if v is None else int(v)
+        return decathlon_points(h) if self.released else 0
+
+    @property
+    def released(self) -> bool:
+        r = self.summary.get("released")
+        if r is None:
+            return math.isfinite(self.peak_height_m)
+        return bool(r)
+
+    @property
+    def outcome(self) -> str:
+        o = self.summary.get("outcome")
+        if o is None and self.kind == "optimise":
+            o = "valid" if self.summary.get("in_bar_zone", True) else "peak_outside_bar_zone"
+        return o or "unknown"
+
+    @property
+    def valid(self) -> bool:
+        return self.outcome == "valid"
+
+    @property
+    def release_time_s(self) -> float:
+        """Release time (s): the end of the stored trajectory (for an optimiser result, its
+        re-simulation; the collocation's own release time is ``summary["release_time_s"]``)."""
+        t = self.trajectory.get("time_s")
+        if t is not None and len(t):
+            return float(t[-1])
+        return float(self.get("release_time_s", float("nan")))
+
+    @property
+    def peak_x_m(self):
+        """x (m) of the peak; an optimiser's re-simulated value when present."""
+        v = self.get("resimulated_peak_x_m")
+        return self.get("peak_x_m") if v is None else v
+
+    @property
+    def time_to_peak_s(self) -> float:
+        v = self.get("time_to_peak_s")
+        if v is None:  # ballistic rise time of the CoM from its release velocity
+            vy = self.get("com_vy_release_mps", float(self.col("com_vy_mps")[-1]))
+            v = max(float(vy), 0.0) / G
+        return float(v)
+
+    @property
+    def bar_zone(self) -> tuple[float, float]:
+        lim = getattr(self.problem, "limits", None)
+        if lim is not None:
+            return float(lim.bar_x_min), float(lim.bar_x_max)
+        return BAR_ZONE
+
+    @property
+    def n_joints(self) -> int:
+        n = 0
+        while f"M{n + 1}_Nm" in self.trajectory:
+            n += 1
+        return n
+
+    @property
+    def pole_properties(self):
+        """PoleProperties of this run: the summary's pole (an optimiser may change it), else the
+        problem's."""
+        base = getattr(self.problem, "pole", None)
+        p = self.summary.get("pole") or {}
+        B = p.get("stiffness_Nm2", p.get("stiffness"))
+        L = p.get("length_m", p.get("length"))
+        EA = p.get("axial_stiffness_N", p.get("axial_stiffness"))
+        if B is None or L is None:
+            if base is None:
+                return None
+            return base
+        if EA is None and base is not None and "axial_stiffness_N" not in p:
+            EA = base.axial_stiffness
+        return PoleProperties(float(B), float(L), None if EA is None else float(EA))
+
+    @property
+    def segments(self):
+        ath = getattr(self.problem, "athlete", None)
+        if ath is not None:
+            return tuple(ath.segments)
+        return REIJNE2016_SEGMENTS
+
+    def col(self, name):
+        return np.asarray(self.trajectory[name], dtype=float)
+
+    def has(self, name) -> bool:
+        return name in self.trajectory
+
+    @property
+    def t(self):
+        return self.col("time_s")
+
+    # -- re-simulation inputs ----------------------------------------------------------------
+    def initial_state(self):
+        """Take-off state (q, qd) from the first trajectory row (the optimiser may have changed
+        the take-off), else the problem's."""
+        n = self.n_joints
+        thetas = ["theta_rad"] + [f"theta{j + 1}_rad" for j in range(2, n)]
+        names = ["x1_m", "y1_m", "phi_rad"] + thetas
+        names += ["vx1_mps", "vy1_mps", "dphi_radps"] + ["d" + t.replace("_rad", "_radps")
+                                                          for t in thetas]
+        if n >= 2 and all(self.has(c) for c in names):
+            return np.array([float(self.trajectory[c][0]) for c in names])
+        return self.problem.takeoff_state
+
+
+def _read_problem(result) -> tuple[object | None, list]:
+    """The problem stored in a result directory; without its [torques] if they cannot be read
+    (e.g. a torques.file that was not copied along)."""
+    notes = []
+    text = result.problem_text
+    if text is None:
+        return None, [f"{result.path}: no problem.toml; segment data and limits assumed"]
+    path = str(result.path / "problem.toml")
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        return None, [f"{path}: unreadable ({exc})"]
+    try:
+        return problem_from_dict(d, path, source_text=text), notes
+    except ProblemError as exc:
+        if "torques" in d:
+            d = dict(d)
+            d.pop("torques")
+            try:
+                p = problem_from_dict(d, path, source_text=text)
+                return p, [f"{exc}; its hand-tuned torque profile is ignored"]
+            except ProblemError:
+                pass
+        return None, [str(exc)]
+
+
+def _profile_from_columns(cols: dict):
+    names = []
+    j = 1
+    while f"M{j}_Nm" in cols:
+        names.append(f"M{j}_Nm")
+        j += 1
+    if "time_s" not in cols or not names:
+        return None
+    return TorqueProfile(np.asarray(cols["time_s"], float),
+                         np.column_stack([np.asarray(cols[n], float) for n in names]))
+
+
+def run_from_result(result, label: str | None = None) -> Run:
+    """A Run from a loaded :class:`vaultopt.results.Result`."""
+    problem, notes = _read_problem(result)
+    torques = _profile_from_columns(result.torques) if result.torques is not None else None
+    if torques is None and problem is not None:
+        torques = problem.torques
+    return Run(label=label or result.path.name, source=str(result.path), kind=result.kind,
+               summary=dict(result.summary), trajectory=result.trajectory, problem=problem,
+               torques=torques, result=result, meta=dict(result.meta), notes=notes)
+
+
+def run_from_problem(problem, label: str | None = None, torques=None, source=None) -> Run:
+    """Simulate a problem (its own torques, or ``torques``) on the fly."""
+    sim = simulate_problem(problem, torques=torques)
+    prof = torques if torques is not None else problem.torques
+    return Run(label=label or problem.name, source=source or str(problem.path), kind="problem",
+               summary=simulation_summary(problem, sim), trajectory=trajectory_columns(sim),
+               problem=problem, torques=prof)
+
+
+def load_run(path, label: str | None = None) -> Run:
+    """A result directory, or a problem file (``.toml``) simulated on the fly."""
+    p = Path(path)
+    if p.is_file() and p.suffix.lower() == ".toml":
+        prob = load_problem(p)
+        return run_from_problem(prob, label=label or p.stem, source=str(p))
+    if p.is_file():
+        raise res_io.ResultError(f"{p}: not a result directory or a problem file (.toml)")
+    marker = p / res_io.MARKER
+    if p.is_dir() and marker.is_file():
+        try:
+            kind = json.loads(marker.read_text()).get("kind")
+        except (json.JSONDecodeError, AttributeError):
+            kind = None
+        if kind in ("compare", "export"):
+            raise res_io.ResultError(f"{p}: the output of 'vaultopt {kind}', not a result of "
+                                     "'vaultopt simulate' or 'vaultopt optimise'")
+    return run_from_result(res_io.load_result(p), label=label)
+
+
+def load_runs(paths, labels=None) -> list[Run]:
+    """Load several runs; labels default to the directory (or file) names, made unique."""
+    labels = list(labels or [])
+    if labels and len(labels) != len(paths):
+        raise ValueError(f"{len(labels)} labels for {len(paths)} inputs")
+    runs = [load_run(p, labels[i] if labels else None) for i, p in enumerate(paths)]
+    seen = {}
+    for r in runs:
+        if r.label in seen:
+            seen[r.label] += 1
+            r.label = f"{r.label} ({seen[r.label]})"
+        else:
+            seen[r.label] = 1
+    return runs

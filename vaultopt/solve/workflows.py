@@ -1,0 +1,106 @@
+"""Problem-level entry points of the solving layer: a problem in, a simulated vault out.
+
+The model and the simulator of an athlete are built once per process and cached (building the
+CasADi graph costs ~15 ms, the integrators ~60 ms on first use).
+"""
+from __future__ import annotations
+
+import dataclasses
+from functools import lru_cache
+
+import numpy as np
+
+from vaultopt.model.pole import PoleProperties, PoleSolver
+from vaultopt.model.torques import TorqueProfile
+from vaultopt.model.vault import VaultModel
+from vaultopt.problem.types import Problem, Simulation
+from vaultopt.solve.simulate import SimResult, Simulator
+
+
+@lru_cache(maxsize=8)
+def _model(segments):
+    return VaultModel(segments)
+
+
+@lru_cache(maxsize=8)
+def _simulator(segments, rtol, atol, compiled=False):
+    return Simulator(_model(segments), rtol=rtol, atol=atol, compiled=compiled)
+
+
+def model_for(problem: Problem) -> VaultModel:
+    """The symbolic model of the problem's athlete (cached per athlete)."""
+    return _model(tuple(problem.athlete.segments))
+
+
+def simulator_for(problem: Problem) -> Simulator:
+    """The simulator of the problem's athlete and tolerances (cached)."""
+    s = problem.simulation
+    return _simulator(tuple(problem.athlete.segments), s.rtol, s.atol, s.compiled)
+
+
+def bar_zone(problem: Problem) -> tuple[float, float]:
+    """The problem's bar zone (m): ``limits.bar_x_min .. limits.bar_x_max``."""
+    return problem.limits.bar_x_min, problem.limits.bar_x_max
+
+
+def simulate_problem(problem: Problem, torques: TorqueProfile | None = None,
+                     pole: PoleProperties | None = None, x0=None,
+                     settings: Simulation | None = None, **changes) -> SimResult:
+    """Forward-simulate a problem.
+
+    Parameters
+    ----------
+    problem : Problem
+    torques : TorqueProfile, optional
+        Instead of the problem's own profile.
+    pole : PoleProperties, optional
+        Instead of the problem's pole.
+    x0 : array_like, optional
+        Take-off state (q, qd) instead of the problem's.
+    settings : Simulation, optional
+        Instead of the problem's [simulation]; ``changes`` (e.g. ``release_time=0.9``) are
+        applied on top.
+
+    Returns
+    -------
+    SimResult
+    """
+    prof = torques if torques is not None else problem.torques
+    s = settings or problem.simulation
+    if changes:
+        s = dataclasses.replace(s, **changes)
+    return simulator_for(problem).run(pole or problem.pole,
+                                      problem.takeoff_state if x0 is None else x0,
+                                      prof, s, bar_zone(problem))
+
+
+def pole_calculator(stiffness, length, chord, moment, axial_stiffness=None) -> dict:
+    """One pole state: forces (N), strain energy (J), largest bending moment (N m), shape.
+
+    Parameters
+    ----------
+    stiffness : float
+        Bending stiffness B (N m^2).
+    length : float
+        Pole length L (m), box to top hand.
+    chord : float
+        Distance box to hands (m).
+    moment : float
+        End moment M1 at the hands (N m, positive clockwise: bends the pole further).
+    axial_stiffness : float, optional
+        EA (N) of a series spring.
+    """
+    props = PoleProperties(stiffness, length, axial_stiffness)
+    solver = PoleSolver(props)
+    sol = solver.solve(chord, moment)
+    out = dict(stiffness_Nm2=stiffness, length_m=length, chord_m=chord,
+               chord_ratio=chord / length, moment_Nm=moment, euler_load_N=props.euler_load,
+               ok=sol.ok)
+    out.update(sol.as_dict())
+    if sol.ok:
+        prof = solver.profile(sol, n=101)
+        i = int(np.argmax(np.abs(prof["eta"])))
+        out["max_deflection_m"] = float(prof["eta"][i])
+        out["max_deflection_at_s_m"] = float(prof["s"][i])
+        out["max_bending_at_s_m"] = float(prof["s"][int(np.argmax(np.abs(prof["m"])))])
+    return out
