@@ -5,7 +5,7 @@ plain: ``scipy.integrate.solve_ivp`` (DOP853) on the 8 athlete states, and at ev
 right-hand side the elastica pole is solved in closed form (``scipy.special`` incomplete elliptic
 integrals) with ``scipy.optimize.root`` warm-started from the previous call.
 
-Model (thesis Reijne 2016 with the errata of /work/shared/reference/README.md):
+Model (thesis Reijne 2016 with the deviations from the printed thesis of docs/model.md):
 
 * Origin at the pole tip in the box (0.20 m below ground), X along the runway, Y up.
 * q = (x1, y1, phi, theta): arms CoM, arms angle from vertical (clockwise), body angle relative

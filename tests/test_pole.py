@@ -1,6 +1,6 @@
 """Independent verification of vaultopt.pole (pinned elastica with an end moment).
 
-Three independent sources are used: the reference numbers of shared/reference/README.md, the
+Three independent sources are used: the reference numbers of docs/model.md (Reference numbers), the
 shooting solution of the elastica ODE in tests/reference_elastica.py (numpy/scipy only, no code
 shared with vaultopt), and classical closed forms / series of the Euler elastica evaluated here
 with scipy.special.
@@ -58,7 +58,7 @@ def _rel(a, b):
 
 # ----------------------------------------------------------------------------- (a) README numbers
 def test_readme_reference_numbers():
-    """Numbers of shared/reference/README.md and the brief (B = 2522 N m^2, L = 4.57 m), to the
+    """Numbers of docs/model.md (Reference numbers) and the brief (B = 2522 N m^2, L = 4.57 m), to the
     printed precision."""
     pole = new_pole()
     assert pole.props.euler_load == pytest.approx(1191.8, abs=0.05)

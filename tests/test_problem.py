@@ -106,7 +106,7 @@ def test_shipped_chord_and_com(shipped):
     assert p.takeoff_chord_ratio == pytest.approx(0.9346, abs=5e-5)
     hx, hy = p.takeoff_hands
     assert (hx, hy) == pytest.approx((3.57 + 0.4 * math.sin(0.4), 1.72 + 0.4 * math.cos(0.4)))
-    # whole-body CoM of the reference case (shared/reference/README.md): (3.361, 1.227) m
+    # whole-body CoM of the reference case (docs/model.md (Reference numbers)): (3.361, 1.227) m
     arms, body = p.athlete.segments
     s, c = math.sin(p.takeoff.phi), math.cos(p.takeoff.phi)
     sh = (p.takeoff.x - arms.com_distal * s, p.takeoff.y - arms.com_distal * c)

@@ -91,7 +91,7 @@ def test_summary_and_flight(ref):
 
 
 def test_decathlon_points():
-    """Erratum 7: 5.00 m gives 910 points; below 1 m none."""
+    """Deviation D7: 5.00 m gives 910 points; below 1 m none."""
     assert decathlon_points(5.00) == 910
     assert decathlon_points(0.5) == 0
 

@@ -3,7 +3,7 @@
 ``bench/scipy_vault.py`` (numpy + scipy only, no code shared with vaultopt) integrates the same
 model with solve_ivp (DOP853) and a closed-form elastica solved by scipy.optimize.root at every
 right-hand-side call. It is first checked on its own (reference numbers of
-shared/reference/README.md, Lagrange's equations by finite differences, energy balance), then
+docs/model.md (Reference numbers), Lagrange's equations by finite differences, energy balance), then
 vaultopt's trajectory is compared with it.
 
 Tolerances (measured; both integrators at rtol = atol = 1e-10, reference torque profile):

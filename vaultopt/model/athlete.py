@@ -1,4 +1,4 @@
-"""Planar chain of rigid segments and its TMT equations of motion (thesis 4.3-4.4, erratum 1).
+"""Planar chain of rigid segments and its TMT equations of motion (thesis 4.3-4.4, deviation D1).
 
 Notation (after Schwab & van der Linde 1997, as used in thesis 4.4):
 
@@ -9,7 +9,7 @@ Notation (after Schwab & van der Linde 1997, as used in thesis 4.4):
   e_j = (sin a_j, cos a_j) pointing from its distal to its proximal end (the proximal end is the
   one nearer the hands);
 * hands = cm_1 + c_1 e_1;  joint j (distal end of j-1) = proximal end of j;
-  cm_j = proximal_j - c_j e_j;  distal_j = proximal_j - len_j e_j      (4.1-4.8, erratum 1)
+  cm_j = proximal_j - c_j e_j;  distal_j = proximal_j - len_j e_j      (4.1-4.8, deviation D1)
   with c_j the centre-of-mass distance from the proximal end;
 * x = g(q) stacks (x_cm, y_cm, a) per segment; T = dg/dq (4.10); h = (dT/dq qd) qd (4.13);
   the reduced mass matrix is T' M T and the reduced force T' (f - M h) (4.20-4.24).
@@ -17,7 +17,7 @@ Notation (after Schwab & van der Linde 1997, as used in thesis 4.4):
 Joint torques: M_j (j >= 2) acts on segment j in the sense of increasing theta_j and its reaction on
 segment j-1, so its generalised force is +M_j on theta_j; the wrist torque M1 is the moment the
 athlete applies to the pole top (positive clockwise), whose reaction on the arms gives -M1 on phi
-(eq. 4.23, erratum 2).
+(eq. 4.23, deviation D2).
 """
 from __future__ import annotations
 
@@ -147,7 +147,7 @@ class Chain:
     def energies(self, q, qd):
         """Per-segment translational and rotational kinetic and potential energy (J).
 
-        Each segment with its own CoM velocity and absolute angular rate (erratum 5); the
+        Each segment with its own CoM velocity and absolute angular rate (deviation D5); the
         potential is m g y measured from the origin (0.20 m below ground).
         """
         x = self.g(q)

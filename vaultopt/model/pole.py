@@ -1,4 +1,4 @@
-"""Massless elastica pole, pinned in the box, end moment at the hands (thesis 4.5, errata 3, 4, 10).
+"""Massless elastica pole, pinned in the box, end moment at the hands (thesis 4.5, deviations D3, D4, D10).
 
 Frames and signs
 ----------------
@@ -12,15 +12,15 @@ further. The box pushes the pole, and the pole pushes the hands, with the force
 
 Rn > 0 is compression (the pole pushes the hands away from the box).
 
-Closed form (Love 1944; thesis 4.26-4.63 with the errata)
+Closed form (Love 1944; thesis 4.26-4.63 with the deviations D3, D4 (docs/model.md))
 ---------------------------------------------------------
 With the tangent angle theta measured from the direction of the total force R and
 lambda = sqrt(R / B), the pinned elastica is sin(theta/2) = -k sn(lambda s - K(k), k). Its
 amplitude runs from -pi/2 at the pin (zero moment) to phi_t at the hands, so that
 
-    p := lambda L = F(phi_t, k) + K(k)                                     (erratum 3)
-    lambda X = 2 (E(phi_t, k) + E(k)) - (F(phi_t, k) + K(k))  =: xh        (4.59, erratum 4)
-    lambda Y = 2 k cos(phi_t)                                 =: yh        (4.63, erratum 4)
+    p := lambda L = F(phi_t, k) + K(k)                                     (deviation D3)
+    lambda X = 2 (E(phi_t, k) + E(k)) - (F(phi_t, k) + K(k))  =: xh        (4.59, deviation D4)
+    lambda Y = 2 k cos(phi_t)                                 =: yh        (4.63, deviation D4)
     M = 2 k lambda B cos(phi_t)                                            (4.65)
 
 where (X, Y) is the top relative to the pin in the force frame; the chord is l = |(X, Y)|.
@@ -125,8 +125,8 @@ def elastica_chord(t, l, B, inv_EA):
 def residuals(z, l, M, B, L, inv_EA=0.0, terms=None):
     """Residuals r(z; l, M) = 0 of the pinned elastica, each of order one (dimensionless).
 
-    r1 = F(phi_t,k) + K(k) - p                   arc length (erratum 3, exact)
-    r2 = (xh^2 + yh^2) / p^2 - (l_e / L)^2       chord from the pin (erratum 4)
+    r1 = F(phi_t,k) + K(k) - p                   arc length (deviation D3, exact)
+    r2 = (xh^2 + yh^2) / p^2 - (l_e / L)^2       chord from the pin (deviation D4)
     r3 = 2 k p cos(phi_t) - M L / B              end moment (4.65)
     """
     t = elastica_terms(z, B, L) if terms is None else terms

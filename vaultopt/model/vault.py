@@ -16,8 +16,8 @@ Variables (ordering used everywhere, opty-style):
 
 Equations: the DAE
 
-    qd' = (T'MT)^-1 (T'(f - M h) + J_hand' F_pole + tau(u))      (thesis 4.24, errata 1-2)
-    0   = r_pole(z; l(q), M1, B, L)                               (pole.residuals, erratum 3-4)
+    qd' = (T'MT)^-1 (T'(f - M h) + J_hand' F_pole + tau(u))      (thesis 4.24, deviations D1-D2)
+    0   = r_pole(z; l(q), M1, B, L)                               (pole.residuals, deviations D3-D4)
 
 with l = |hands| the chord from the pin (the origin) and F_pole = Rn u_c + Rt n_c the force of the
 pole on the hands, u_c = hands / l, n_c = u_c rotated +90 deg, Rt = -M1 / l (4.25). The same
@@ -29,7 +29,7 @@ Derived quantities (see ``OUTPUTS``): whole-body CoM, the wrist angle
 
 (the pole-top tangent's clockwise angle from vertical minus the arms' angle; lambda the chord's
 angle from +X), chosen so that the wrist power is M1 * dbeta/dt (eq. 6.14) and the shoulder power
-M2 * dtheta/dt (6.15); energies per segment (erratum 5); the force of the box on the pole
+M2 * dtheta/dt (6.15); energies per segment (deviation D5); the force of the box on the pole
 (Fx, Fy) = F_pole (eq. 6.7-6.8; see docs/model.md for the sign of the Rt terms).
 """
 from __future__ import annotations

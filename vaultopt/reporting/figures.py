@@ -8,7 +8,7 @@ of :class:`vaultopt.compare.Run`) and returns a ``matplotlib.figure.Figure`` (no
 result writer. No physics here: the drawing uses trajectory columns, and the pole shape comes from
 the model's own pole solver (:class:`vaultopt.model.pole.PoleSolver`).
 
-Coordinates (erratum 9): origin at the pole tip in the box, ground at y = 0.20 m, the athlete
+Coordinates (deviation D9): origin at the pole tip in the box, ground at y = 0.20 m, the athlete
 moves towards −x, the bar zone is x in [−0.80, 0] m.
 """
 from __future__ import annotations
@@ -27,7 +27,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from vaultopt.model.athlete import REIJNE2016_SEGMENTS  # noqa: E402
-from vaultopt.model.constants import G, GROUND_Y  # noqa: E402
+from vaultopt.model.constants import BAR_ZONE, G, GROUND_Y  # noqa: E402
 from vaultopt.model.pole import PoleSolver  # noqa: E402
 
 RC = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 8,
@@ -109,7 +109,7 @@ def _segments(run):
 
 def _bar_zone(run):
     bz = getattr(run, "bar_zone", None)
-    return tuple(bz) if bz else (-0.80, 0.0)
+    return tuple(bz) if bz else BAR_ZONE
 
 
 def body_points(run, i: int) -> list[tuple[float, float]]:

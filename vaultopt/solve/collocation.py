@@ -209,7 +209,7 @@ class Transcription:
 
     def _variables(self) -> dict:
         """Decision variables in the order of the class docstring (physical values)."""
-        sp, m, o = self.spec, self.m, self.spec.opt
+        spec, m, o = self.spec, self.m, self.spec.opt
         N, d, nx, nq, nu = self.N, self.d, m.nx, m.nq, m.nu
         free = set(o.free)
         v = {}
@@ -217,11 +217,11 @@ class Transcription:
         # interval lengths as variables tied to T: keeps T out of every collocation equation
         # (a dense Jacobian column that made derivative generation slow)
         v["H"] = self._var("H", (N,), o.T_min * self.frac, o.T_max * self.frac, self.frac)
-        v["B"] = (self._var("B", (1,), *o.stiffness_bounds, sp.stiffness)[0]
-                  if "stiffness" in free else ca.MX(sp.stiffness))
-        v["L"] = (self._var("L", (1,), *o.length_bounds, sp.length)[0] if "length" in free
-                  else ca.MX(sp.length))
-        speed0, angle0 = speed_angle(sp.x0[nq], sp.x0[nq + 1])
+        v["B"] = (self._var("B", (1,), *o.stiffness_bounds, spec.stiffness)[0]
+                  if "stiffness" in free else ca.MX(spec.stiffness))
+        v["L"] = (self._var("L", (1,), *o.length_bounds, spec.length)[0] if "length" in free
+                  else ca.MX(spec.length))
+        speed0, angle0 = speed_angle(spec.x0[nq], spec.x0[nq + 1])
         v["speed"] = (self._var("speed", (1,), *o.speed_bounds, speed0)[0] if "speed" in free
                       else ca.MX(speed0))
         v["angle"] = (self._var("angle", (1,), *o.angle_bounds, 1.0)[0] if "angle" in free
@@ -239,16 +239,16 @@ class Transcription:
         v["U"] = self._var("U", (N + 1, nu), -self.Mmax, self.Mmax, self.Mmax)
         v["Pp"] = self._var("P_pos", (N * d, nu), 0.0, inf, 1000.0)
         v["Pn"] = self._var("P_neg", (N * d, nu), 0.0, inf, 1000.0)
-        v["par"] = ca.vertcat(v["B"], v["L"], sp.inv_axial)
+        v["par"] = ca.vertcat(v["B"], v["L"], spec.inv_axial)
         self.sym = v
         return v
 
     def _takeoff(self, v):
         """The take-off state, consistent with a free length (the chord ratio kept, the hands
         at their height: model.takeoff), speed or angle."""
-        sp, m = self.spec, self.m
+        spec, m = self.spec, self.m
         nq, x0 = m.nq, self.spec.x0
-        x1 = arms_x_for_length(x0[0], x0[1], x0[2], m.segments[0].com, sp.length, v["L"])
+        x1 = arms_x_for_length(x0[0], x0[1], x0[2], m.segments[0].com, spec.length, v["L"])
         vx, vy = velocity(v["speed"], v["angle"])
         xinit = ca.vertcat(x1, ca.DM(x0[1:nq]), vx, vy, ca.DM(x0[nq + 2:]))
         self._con("takeoff", v["Xm"][0, :].T - xinit, 0.0, 0.0, 1.0, "", 0.0, "take-off state")
@@ -344,14 +344,14 @@ class Transcription:
 
     def _path_limits(self, v, pts):
         """Limits on the pole, the ground, the joint angles and rates at every point."""
-        sp, lim, m = self.spec, self.spec.limits, self.m
+        spec, lim, m = self.spec, self.spec.limits, self.m
         nq, nu = m.nq, m.nu
         row, tall, XA = pts["row"], pts["tall"], pts["XA"]
         self._limit("Rn", "pole_force_max", row["Rn"], lim.Rn_min, lim.pole_force_max, 1000.0,
                     tall)
         self._limit("bending", "pole_moment_max", row["max_bending"], None, lim.pole_moment_max,
                     1000.0, tall)
-        self._con("chord", row["chord"] / v["L"], None, sp.release_chord_ratio, 1.0, "L", tall,
+        self._con("chord", row["chord"] / v["L"], None, spec.release_chord_ratio, 1.0, "L", tall,
                   "chord ratio")
         self._limit("ground", "ground_clearance", row["lowest_y"],
                     GROUND_Y + lim.ground_clearance, None, 1.0, tall, "lowest body point")
@@ -362,11 +362,11 @@ class Transcription:
                         f"{names[jj]} angle")
         self._limit("beta", "beta_min", row["beta"] - row["beta"][0], lim.beta_min,
                     lim.beta_max, 1.0, tall)
-        w = lim.omega_max
+        om = lim.omega_max
         for jj in range(nq - 2):
-            self._limit(f"omega{jj}", "omega_max", XA[nq + 2 + jj, :], -w, w, 10.0, tall,
+            self._limit(f"omega{jj}", "omega_max", XA[nq + 2 + jj, :], -om, om, 10.0, tall,
                         "arm rotation rate" if jj == 0 else f"{names[jj]} angular velocity")
-        self._limit("omega_beta", "omega_max", pts["BD"], -w, w, 10.0, pts["tc"],
+        self._limit("omega_beta", "omega_max", pts["BD"], -om, om, 10.0, pts["tc"],
                     "wrist angular velocity")
 
     def _joint_limits(self, v, pts):
@@ -417,10 +417,10 @@ class Transcription:
     def _release(self, v, pts):
         """Release at T: the pole straight and near vertical, the body inverted, moving
         towards the mat and up, the peak inside the bar zone."""
-        sp, lim = self.spec, self.spec.limits
+        spec, lim = self.spec, self.spec.limits
         pe, xT = pts["end"], v["Xm"][self.N, :].T
-        self._con("release_chord", pe["chord"] / v["L"], sp.release_chord_ratio,
-                  sp.release_chord_ratio, 1.0, "L", 1.0, "chord ratio at release")
+        self._con("release_chord", pe["chord"] / v["L"], spec.release_chord_ratio,
+                  spec.release_chord_ratio, 1.0, "L", 1.0, "chord ratio at release")
         self._limit("release_pole", "release_pole_angle_max", pe["pole_angle"] - math.pi / 2,
                     -lim.release_pole_angle_max, lim.release_pole_angle_max, 1.0, 1.0)
         self._limit("release_phi", "release_phi_max", xT[2], -lim.release_phi_max,
@@ -499,9 +499,9 @@ class Transcription:
         for name, (off, n, v) in self._offsets().items():
             arr = w[off:off + n] * v["scale"]
             out[name] = arr.reshape(v["shape"]) if len(v["shape"]) == 2 else arr
-        sp = self.spec
-        out.setdefault("B", np.array([sp.stiffness]))
-        out.setdefault("L", np.array([sp.length]))
+        spec = self.spec
+        out.setdefault("B", np.array([spec.stiffness]))
+        out.setdefault("L", np.array([spec.length]))
         return out
 
     # ------------------------------------------------------------------ diagnostics
