@@ -1,0 +1,59 @@
+"""Stopping on SIGINT (Ctrl-C) and SIGTERM at any moment, even inside Ipopt or IDAS.
+
+CasADi catches Python exceptions raised inside its callbacks (Ipopt then reports
+``NonIpopt_Exception_Thrown`` and goes on), so a signal must not rely on an exception alone.
+:func:`handle_signals` installs handlers that record the signal *and* raise
+:class:`Interrupted` (which stops plain Python code at once); code that calls into CasADi asks
+:func:`requested` inside its callbacks (the Ipopt iteration callback returns "stop") and calls
+:func:`check` after every CasADi call, which raises :class:`Interrupted` if a signal came in.
+"""
+from __future__ import annotations
+
+import contextlib
+import signal
+
+_requested: list[int] = []
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped by a signal; ``signum`` is SIGINT or SIGTERM, ``exit_status`` 130 / 143."""
+
+    def __init__(self, signum: int = signal.SIGINT):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+    @property
+    def exit_status(self) -> int:
+        return 128 + int(self.signum)
+
+
+def requested() -> int | None:
+    """The signal received since the handlers were installed, or None."""
+    return _requested[0] if _requested else None
+
+
+def check() -> None:
+    """Raise :class:`Interrupted` if a signal was received (call after every CasADi call)."""
+    if _requested:
+        raise Interrupted(_requested[0])
+
+
+def _handler(signum, frame):
+    if not _requested:
+        _requested.append(signum)
+    raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def handle_signals():
+    """SIGINT and SIGTERM recorded and raised as :class:`Interrupted` while inside."""
+    old = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    _requested.clear()
+    try:
+        for s in old:
+            signal.signal(s, _handler)
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        _requested.clear()
