@@ -24,8 +24,8 @@ def peak(com_x, com_y, com_vx, com_vy):
         Peak height above ground (m), its x (m) and the time from release to it (s)
         (thesis 4.7 with deviations D6 and D9).
     """
-    rise = com_vy / G
-    return com_y + com_vy * com_vy / (2 * G) - GROUND_Y, com_x + com_vx * rise, rise
+    return (com_y + com_vy * com_vy / (2 * G) - GROUND_Y, com_x + com_vx * com_vy / G,
+            com_vy / G)
 
 
 def flight(com_x, com_y, com_vx, com_vy, y_arms=None, vy_arms=None, bar_x=BAR_ZONE):
