@@ -70,7 +70,14 @@ def joint_name(proximal: str, distal: str) -> str:
 
 
 class Chain:
-    """Symbolic kinematics and TMT dynamics of a planar open chain hanging from the hands."""
+    """Symbolic kinematics and TMT dynamics of a planar open chain hanging from the hands
+    (thesis 4.3-4.4; notation in the module docstring).
+
+    Parameters
+    ----------
+    segments : sequence of Segment
+        From the hands outwards: arms first, then each further segment.
+    """
 
     def __init__(self, segments):
         self.segments = tuple(segments)

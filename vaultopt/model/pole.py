@@ -228,13 +228,26 @@ class PoleSolution:
 
 @dataclass
 class PoleSolver:
-    """Numerical front end of the elastica: warm-started Newton solves, shape, internal forces."""
+    """Numerical front end of the elastica of one pole: warm-started Newton solves, shape and
+    internal forces.
+
+    Parameters
+    ----------
+    props : PoleProperties
+        Stiffness B (N m^2), length L (m), optional axial stiffness EA (N).
+
+    Notes
+    -----
+    Keeps the last compressive solution as the next warm start (a vault solves the pole at
+    slowly varying chords and moments).
+    """
 
     props: PoleProperties
     _last: np.ndarray | None = field(default=None, repr=False)
     _io: tuple | None = field(default=None, repr=False, compare=False)
 
     def par(self, chord: float, moment: float) -> np.ndarray:
+        """Parameter vector (l, M, B, L, 1/EA) of the CasADi pole functions."""
         return np.array([chord, moment, self.props.stiffness, self.props.length,
                          self.props.inv_axial])
 
@@ -268,10 +281,26 @@ class PoleSolver:
                 and PHI_MIN - 1e-9 <= ph < PHI_MAX)
 
     def solve(self, chord: float, moment: float, z0=None) -> PoleSolution:
-        """Solve the pole at chord l (m) and end moment M (N m).
+        """Solve the pole at a chord and an end moment (thesis 4.5; deviations D3, D4, D10).
 
         Newton from ``z0`` (or the last solution), then from the Euler (zero-moment) solution at
         the same chord, then by continuation in the moment from it.
+
+        Parameters
+        ----------
+        chord : float
+            Distance l (m) from the pin (box) to the hands.
+        moment : float
+            End moment M (N m) the athlete applies to the pole top, positive clockwise (bends the
+            pole further).
+        z0 : array_like, optional
+            Start (p, k, phi_t) for Newton.
+
+        Returns
+        -------
+        PoleSolution
+            ``ok`` only for a converged compressive solution on the pole's own side; otherwise
+            ``message`` says why (outside the compressive range, chord >= L, ...).
         """
         L = self.props.length
         ratio = chord / L

@@ -71,7 +71,28 @@ POLE_NAMES = ["pole_p_nondim", "pole_k_nondim", "pole_phi_top_rad"]
 
 
 class VaultModel:
-    """Symbolic vault model for a given athlete chain (pole properties stay symbolic)."""
+    """The coupled vault in CasADi symbolics for one athlete (pole properties stay symbolic).
+
+    Parameters
+    ----------
+    segments : sequence of Segment
+        The athlete's chain from the hands outwards (arms first).
+
+    Attributes
+    ----------
+    dae_f : casadi.Function
+        (x, z, u, par) -> (xdot, r): the ODE right-hand side (thesis 4.24, deviations D1, D2)
+        and the pole residuals (``pole.residuals``).
+    implicit_f : casadi.Function
+        (x, z, u, qdd, par) -> (M(q) qdd - Q, r): the implicit form the collocation uses.
+    outputs_f : casadi.Function
+        (x, z, u, ud, par) -> every output of ``output_names`` (SI units in each name).
+    events_f, quad_f, chord_f : casadi.Function
+        Event quantities of the simulator, the work quadratures, the chord and its rates.
+    expr, expr_w : dict
+        The expressions themselves, with the elliptic integrals computed from z (simulator) or
+        as symbols w (collocation).
+    """
 
     def __init__(self, segments):
         self.chain = Chain(segments)
@@ -105,11 +126,11 @@ class VaultModel:
         chord_dd = ca.jtimes(chord_d, s.x, ca.vertcat(s.qd, xd_s[self.nq:]))
         #: (x, xdot) -> (l, dl/dt, d2l/dt2) (m, m/s, m/s^2)
         self.chord_f = ca.Function("chord_rates", [s.x, xd_s], [chord, chord_d, chord_dd])
-        o = e["outputs"]
+        outs = e["outputs"]
         #: cheap event quantities for the simulator
         self.event_names = ["chord_ratio", "Rn_N", "pole_xh_nondim", "lowest_y_m", "pole_angle_rad"]
         self.events_f = ca.Function("vault_events", [s.x, s.z, s.u, s.par],
-                                    [ca.vertcat(*[o[n] for n in self.event_names])])
+                                    [ca.vertcat(*[outs[n] for n in self.event_names])])
         #: quadrature integrands: beta * dM1/dt (W1 by parts) and M_j dtheta_j/dt (j >= 2)
         self.quad_f = ca.Function("vault_quad", [s.x, s.z, s.u, s.ud, s.par],
                                   [ca.vertcat(e["beta"] * s.ud[0], *e["powers"][1:])])
@@ -154,38 +175,38 @@ class VaultModel:
         E_pot = sum(pot)
         powers = [M1 * betad] + [u[j] * qd[2 + j] for j in range(1, self.nu)]
 
-        o = {}
+        out = {}
         for i, n in enumerate(self.state_names):
-            o[n] = ca.vertcat(q, qd)[i]
+            out[n] = ca.vertcat(q, qd)[i]
         for j in range(self.nu):
-            o[f"M{j + 1}_Nm"] = u[j]
-        o["chord_m"] = l
-        o["chord_ratio"] = l / L
-        o["pole_angle_rad"] = lam
-        o["Rn_N"], o["Rt_N"] = po["Rn"], po["Rt"]
-        o["Fx_N"], o["Fy_N"] = F[0], F[1]
-        o["pole_force_N"] = po["R"]
-        o["max_bending_Nm"] = po["max_bending"]
-        o["com_x_m"], o["com_y_m"] = com[0], com[1]
-        o["com_vx_mps"], o["com_vy_mps"] = comd[0], comd[1]
-        o["hand_x_m"], o["hand_y_m"] = hands[0], hands[1]
-        o["shoulder_x_m"], o["shoulder_y_m"] = pts["shoulder"][0], pts["shoulder"][1]
+            out[f"M{j + 1}_Nm"] = u[j]
+        out["chord_m"] = l
+        out["chord_ratio"] = l / L
+        out["pole_angle_rad"] = lam
+        out["Rn_N"], out["Rt_N"] = po["Rn"], po["Rt"]
+        out["Fx_N"], out["Fy_N"] = F[0], F[1]
+        out["pole_force_N"] = po["R"]
+        out["max_bending_Nm"] = po["max_bending"]
+        out["com_x_m"], out["com_y_m"] = com[0], com[1]
+        out["com_vx_mps"], out["com_vy_mps"] = comd[0], comd[1]
+        out["hand_x_m"], out["hand_y_m"] = hands[0], hands[1]
+        out["shoulder_x_m"], out["shoulder_y_m"] = pts["shoulder"][0], pts["shoulder"][1]
         lowest = pts["cm"] + pts["distal"] + [hands]
-        o["lowest_y_m"] = ca.mmin(ca.vertcat(*[p[1] for p in lowest]))
-        o["beta_rad"], o["dbeta_radps"] = beta, betad
-        o["body_angle_rad"] = pts["angles"][-1]
+        out["lowest_y_m"] = ca.mmin(ca.vertcat(*[p[1] for p in lowest]))
+        out["beta_rad"], out["dbeta_radps"] = beta, betad
+        out["body_angle_rad"] = pts["angles"][-1]
         for j, s in enumerate(self.segments):
-            o[f"E_trans_{s.name}_J"] = trans[j]
-            o[f"E_rot_{s.name}_J"] = rot[j]
-            o[f"E_pot_{s.name}_J"] = pot[j]
-        o["E_kin_J"], o["E_rot_J"], o["E_pot_J"], o["E_pole_J"] = E_kin, sum(rot), E_pot, po["U"]
-        o["E_total_J"] = E_kin + E_pot + po["U"]
+            out[f"E_trans_{s.name}_J"] = trans[j]
+            out[f"E_rot_{s.name}_J"] = rot[j]
+            out[f"E_pot_{s.name}_J"] = pot[j]
+        out["E_kin_J"], out["E_rot_J"], out["E_pot_J"], out["E_pole_J"] = E_kin, sum(rot), E_pot, po["U"]
+        out["E_total_J"] = E_kin + E_pot + po["U"]
         for j in range(self.nu):
-            o[f"P{j + 1}_W"] = powers[j]
-        o["pole_p_nondim"], o["pole_k_nondim"], o["pole_phi_top_rad"] = z[0], z[1], z[2]
-        o["pole_xh_nondim"] = po["xh"]
+            out[f"P{j + 1}_W"] = powers[j]
+        out["pole_p_nondim"], out["pole_k_nondim"], out["pole_phi_top_rad"] = z[0], z[1], z[2]
+        out["pole_xh_nondim"] = po["xh"]
         return dict(r=r, xdot=xdot, Mbar=Mbar, Q=Q, F=F, chord=l, beta=beta, betad=betad,
-                    com=com, comd=comd, powers=powers, po=po, pts=pts, outputs=o,
+                    com=com, comd=comd, powers=powers, po=po, pts=pts, outputs=out,
                     E_kin=E_kin, E_pot=E_pot)
 
     @property
