@@ -6,11 +6,16 @@ import copy
 import dataclasses
 import math
 import re
-import tomllib
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # Python 3.10
+    import tomli as tomllib
 
 from vaultopt.model.pole import PoleProperties
 from vaultopt.problem import (DEFAULTS, LIMITS_DEFAULTS, OPTIMISATION_DEFAULTS,
