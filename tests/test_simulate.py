@@ -6,7 +6,9 @@ Jacobian mapping of the pole force, the elastica's forces and its strain energy,
 angle used for the work of M1 are all mutually consistent (none of them is derived from another).
 """
 
+import math
 import shutil
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -18,9 +20,13 @@ from vaultopt.model.pole import PoleProperties
 from vaultopt.model.flight import decathlon_points, flight
 from vaultopt.model.torques import TorqueProfile as PiecewiseLinear
 from vaultopt.model.vault import VaultModel
+from vaultopt.problem import load_problem, load_torques_csv, problem_from_dict
 from vaultopt.problem.types import Simulation as SimOptions
-from vaultopt.solve.simulate import Simulator
+from vaultopt.solve import workflows as wf
+from vaultopt.solve.simulate import PAST_VERTICAL_MARGIN, Simulator
 
+ROOT = Path(__file__).resolve().parents[1]
+REF = ROOT / "problems" / "reijne2016.toml"
 X0 = np.array([3.57, 1.72, 0.4, 0.0, -8.7, 1.2, 0.2, 0.0])
 POLE = PoleProperties(2522.0, 4.57)
 PROFILE = PiecewiseLinear([0, 0.3, 0.6, 1.0], [[0, 0], [100, 200], [100, 300], [0, 100]])
@@ -225,3 +231,102 @@ def test_compiled_falls_back_with_the_reason(model, ref, tmp_path, monkeypatch):
     r = s.run(POLE, X0, PROFILE, SimOptions())
     assert not s.compiled and s.compiled_error
     assert r.summary["peak_height_m"] == pytest.approx(ref.summary["peak_height_m"], abs=1e-12)
+
+
+# ------------------------------------------------------------------ events and output rate
+#: issue 10: the optimum (mesh 40) of a lighter, slower athlete, its torques rounded to 1 N m.
+#: At release (chord 0.99 L, Rn = 60 N) the box force falls to zero about a millisecond later;
+#: at 100 and 500 Hz both happen inside one output sample, and classifying that sample in a
+#: fixed order reported no_pole_solution (Rn = -42 N) at t = 0.924 s instead of the valid
+#: 6.303 m vault of 20 kHz.
+LIGHT_T = np.linspace(0.0, 0.92282, 41)
+LIGHT_M1 = [445, 330, 445, 480, 493, 493, 496, 478, 380, 265, 225, 340, 392, 397, 282, 167, 282,
+            397, 466, 463, 442, 351, 236, 120, 5, -21, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 37, 152,
+            268, 383, 498]
+LIGHT_M2 = [-336, -221, -105, 0, -109, -207, -91, 24, 0, 0, 0, 83, 115, 0, 0, 0, 11, 126, 241,
+            322, 276, 264, 278, 313, 360, 409, 447, 473, 489, 488, 474, 430, 389, 339, 299, 414,
+            346, 231, 115, 0, 0]
+RATES = (100.0, 500.0, 20000.0)
+
+
+def light_athlete():
+    """problems/reijne2016.toml with arms 19 kg, body 46 kg (5.2 kg m^2), take-off vx -8.6 m/s."""
+    d = load_problem(REF).to_dict()
+    arms, body = d["athlete"]["segments"]
+    arms["mass"], body["mass"], body["inertia"] = 19.0, 46.0, 5.2
+    d["takeoff"]["vx"] = -8.6
+    return problem_from_dict(d, path=str(REF))
+
+
+def replays(problem, torques=None, **kw):
+    return [wf.simulate_problem(problem, torques, output_rate=r, **kw) for r in RATES]
+
+
+def test_release_and_failure_in_one_sample_are_located():
+    """Issue 10: when one output sample holds both the release and the pole's loss of
+    compression, each event is located inside the sample and the earlier (the release) wins:
+    the same valid vault at 100, 500 and 20000 Hz (measured: release times within 1e-12 s,
+    heights within 1e-10 m; the bar is 1 cm)."""
+    prob = light_athlete()
+    runs = replays(prob, PiecewiseLinear(LIGHT_T, np.column_stack([LIGHT_M1, LIGHT_M2])))
+    for r in runs:
+        assert r.outcome == "valid", (r.reason, r.columns["time_s"].size)
+        assert r.columns["chord_ratio"][-1] == pytest.approx(0.99, abs=1e-9)
+        assert r.columns["Rn_N"][-1] > 0.0
+    h = [r.summary["peak_height_m"] for r in runs]
+    assert h[0] == pytest.approx(6.303, abs=1e-3)
+    assert max(h) - min(h) < 1e-6
+    assert max(r.release_time for r in runs) - min(r.release_time for r in runs) < 1e-6
+
+
+def test_shipped_optimum_replays_the_same_at_any_output_rate():
+    """`vaultopt simulate problems/reijne2016.toml --torques results/reijne2016/torques.csv`:
+    the same release (within 1e-6 s) and height (within 1 cm; measured 1e-10 m) at 100, 500 and
+    20000 Hz."""
+    prob = load_problem(REF)
+    prof = load_torques_csv(ROOT / "results" / "reijne2016" / "torques.csv", prob.n_joints)
+    runs = replays(prob, prof)
+    assert all(r.outcome == "valid" for r in runs)
+    tr = [r.release_time for r in runs]
+    h = [r.summary["peak_height_m"] for r in runs]
+    assert max(tr) - min(tr) < 1e-6
+    assert max(h) - min(h) < 1e-6
+
+
+@pytest.mark.parametrize("case,outcome", [
+    ("large wrist torque", "no_pole_solution"),
+    ("fast run-up", "pole_past_vertical"),
+    ("downward take-off", "below_ground"),
+])
+def test_failures_are_located_whatever_the_output_rate(case, outcome):
+    """A failure is located by root finding on its event function inside the output sample
+    where it is first seen (Rn = 0, lowest point at ground level, chord 0.35 rad past
+    vertical): the same outcome and time (within 1e-6 s) at 100, 500 and 20000 Hz, and the last
+    row lies on the event. The large wrist torque spins the athlete round the pole top: Rn is
+    below zero for only 2.5 ms (0.6102-0.6127 s) before the continuation turns compressive
+    again, shorter than a 100 Hz sample; events are looked for at least at 500 Hz
+    (Simulator.EVENT_RATE)."""
+    prob = load_problem(REF)
+    x0, prof = X0.copy(), PROFILE
+    if case == "large wrist torque":
+        prof = PiecewiseLinear([0, 0.2], [[0, 0], [1500, 0]])
+    elif case == "fast run-up":
+        x0[4] *= 1.25
+    else:
+        x0[5] = -3.6
+    runs = replays(prob, prof, x0=x0)
+    for r in runs:
+        assert r.outcome == outcome, r.reason
+        c = r.columns
+        assert all(np.isfinite(v[-1]) for v in c.values())
+        if outcome == "no_pole_solution":
+            assert abs(c["Rn_N"][-1]) < 1e-3 and "Rn falls to 0 N" in r.reason
+        elif outcome == "below_ground":
+            assert c["lowest_y_m"][-1] == pytest.approx(0.20, abs=1e-9)
+        else:
+            assert c["pole_angle_rad"][-1] == pytest.approx(math.pi / 2 + PAST_VERTICAL_MARGIN,
+                                                            abs=1e-9)
+    t = [r.release_time for r in runs]
+    assert max(t) - min(t) < 1e-6
+    assert len({r.reason for r in runs}) == 1
+

@@ -33,6 +33,14 @@ from vaultopt.solve import compiled as compiled_mod
 #: rad past vertical that the pole chord may rotate before release counts as a failure
 PAST_VERTICAL_MARGIN = 0.35
 
+#: events of the pole-support phase, in the order that breaks a tie in time: the pole solution
+#: lost (non-finite values), the pole in tension (Rn < 0), a body point below ground, the pole
+#: past vertical, the release chord reached
+EVENT_KINDS = ("lost", "tension", "ground", "past_vertical", "release")
+#: the outcome of each failure event
+EVENT_OUTCOMES = {"lost": "no_pole_solution", "tension": "no_pole_solution",
+                  "ground": "below_ground", "past_vertical": "pole_past_vertical"}
+
 #: outcomes of a simulated vault; only "valid" is a successful vault in the sense of thesis 6.1
 OUTCOMES = {
     "valid": "released with the CoM moving towards the mat and the peak in the bar zone",
@@ -71,6 +79,12 @@ class Simulator:
     """Builds the integrators for one athlete once; ``run`` simulates a vault."""
 
     CHUNK = 0.25  # s, longest integrator call (restarts cost ~1 ms each)
+    #: s, width of the bracket to which a failure event is located inside a sample interval
+    EVENT_TOL = 1e-10
+    #: Hz, the least rate at which the events are looked for (below it, at this rate with the
+    #: output samples a subset): an event that begins and ends within 1 / EVENT_RATE can pass
+    #: unseen, and only at output rates below this is that independent of the output rate
+    EVENT_RATE = 500.0
     #: output counts of compiled integrators: a call's count is rounded up to one of these, so
     #: that a handful of integrators (compiled once, cached on disk) serve every chunk
     COMPILED_SIZES = (1, 4, 8, 12, 16, 24, 32, 48, 64, 96, 128)
@@ -227,6 +241,7 @@ class Simulator:
         ie = {n: i for i, n in enumerate(m.event_names)}
         queue = list(self._chunks(prof, t_end, self.CHUNK))
         target = L * opt.release_chord_ratio
+        e_last = np.asarray(m.events_f(x0, z, prof.value(0.0), par)).ravel()
         while queue:
             ta, tb = queue.pop(0)
             if opt.release_time is None:
@@ -242,7 +257,10 @@ class Simulator:
                         tb = t_cut
             h = tb - ta
             n_out = max(2, int(math.ceil(h * opt.output_rate)))
-            seg = self._integrate(x, z, ta, h, prof, par, n_out)
+            # events are looked for at least at EVENT_RATE, whatever the output rate: below it,
+            # every k-th point of the call is an output sample
+            k = max(1, int(math.ceil(math.ceil(h * self.EVENT_RATE) / n_out)))
+            seg = self._integrate(x, z, ta, h, prof, par, n_out * k)
             if seg is None:
                 if h > 2e-4:  # split and retry: an event may lie before the failure
                     queue[:0] = [(ta, ta + h / 4), (ta + h / 4, tb)]
@@ -251,30 +269,39 @@ class Simulator:
                 break
             tg, X, Z, Qd = seg
             Qd = Qd + qacc[:, None]
+            out = (np.arange(tg.size) % k == k - 1 if tg.size == n_out * k
+                   else np.ones(tg.size, bool))   # (compiled: the call's own count, all kept)
             u = prof.value(tg).T
             E = np.asarray(self._map(m.events_f, tg.size)(X, Z, u,
                                                            np.tile(par[:, None], tg.size)))
-            ev = self._events(E, ie, opt)
-            if ev is not None:
-                i, kind, msg = ev
+            _, hit = self._event_values(E, ie, opt)
+            flagged = np.flatnonzero(np.any([hit[k] for k in EVENT_KINDS], axis=0))
+            if flagged.size:
+                i = int(flagged[0])
+                # the sample interval (t_lo, tg[i]] holds the first event: locate each flagged
+                # event's time in it and take the earliest (independent of the output rate)
+                lo = ((ta, x, z, qacc, e_last) if i == 0 else
+                      (tg[i - 1], X[:, i - 1], Z[:, i - 1], Qd[:, i - 1], E[:, i - 1]))
+                hi = (tg[i], X[:, i], Z[:, i], Qd[:, i], E[:, i])
+                kind, te, st = self._first_event([k for k in EVENT_KINDS if hit[k][i]], lo, hi,
+                                                 prof, par, opt, ie, target)
                 if kind == "release":
-                    xa, za = (x, z) if i == 0 else (X[:, i - 1], Z[:, i - 1])
-                    t_lo = ta if i == 0 else tg[i - 1]
-                    tr = self._locate_release(xa, za, X[:, i], Z[:, i], t_lo, tg[i], prof, par,
-                                              target)
-                    seg1 = self._integrate(x, z, ta, tr - ta, prof, par, 1)
-                    ts += list(tg[:i]) + [tr]
-                    xs += list(X[:, :i].T) + [seg1[1][:, 0]]
-                    zs += list(Z[:, :i].T) + [seg1[2][:, 0]]
-                    qs += list(Qd[:, :i].T) + [seg1[3][:, 0] + qacc]
+                    # the released state by one call from the chunk start (as every sample)
+                    seg1 = self._integrate(x, z, ta, te - ta, prof, par, 1)
+                    st = (seg1[1][:, 0], seg1[2][:, 0], seg1[3][:, 0] + qacc)
                     released, outcome = True, "released"
                 else:
-                    ts += list(tg[:i + 1]); xs += list(X[:, :i + 1].T)
-                    zs += list(Z[:, :i + 1].T); qs += list(Qd[:, :i + 1].T)
-                    outcome, reason = kind, f"{msg} at t = {tg[i]:.3f} s"
+                    outcome = EVENT_OUTCOMES[kind]
+                    reason = f"{_event_message(kind, st[3], ie)} at t = {te:.3f} s"
+                keep = np.flatnonzero(out[:i])
+                ts += list(tg[keep]) + [te]
+                xs += list(X[:, keep].T) + [st[0]]
+                zs += list(Z[:, keep].T) + [st[1]]
+                qs += list(Qd[:, keep].T) + [st[2]]
                 break
-            ts += list(tg); xs += list(X.T); zs += list(Z.T); qs += list(Qd.T)
-            x, z, qacc = X[:, -1], Z[:, -1], Qd[:, -1]
+            ts += list(tg[out]); xs += list(X[:, out].T); zs += list(Z[:, out].T)
+            qs += list(Qd[:, out].T)
+            x, z, qacc, e_last = X[:, -1], Z[:, -1], Qd[:, -1], E[:, -1]
         if outcome is None:
             if opt.release_time is not None:
                 released, outcome = True, "released"
@@ -339,34 +366,124 @@ class Simulator:
                 lo = mid
         return ta + h * hi
 
-    def _events(self, E, ie, opt):
-        """First failure or release among the columns of E (events_f): (index, kind, msg)."""
+    def _event_values(self, E, ie, opt):
+        """Event functions of the columns of E (``events_f``), by kind (``EVENT_KINDS``), and
+        where each event has happened. Every function is continuous in time and crosses zero
+        at its event: release chord_ratio - release_chord_ratio (happened at >= 0; never with
+        a given ``release_time``), tension -Rn (> 0, or the elastica's xh <= 0), ground
+        GROUND_Y - lowest point (> 0), past vertical pole angle - (pi/2 + margin) (> 0); "lost":
+        a non-finite value (no function: located by bisection)."""
         with np.errstate(invalid="ignore"):
-            bad = ~np.all(np.isfinite(E), axis=0)
-            tension = (E[ie["Rn_N"]] < 0.0) | (E[ie["pole_xh_nondim"]] <= 0.0)
-            ground = E[ie["lowest_y_m"]] < GROUND_Y
-            past = E[ie["pole_angle_rad"]] > math.pi / 2 + PAST_VERTICAL_MARGIN
-            rel = (E[ie["chord_ratio"]] >= opt.release_chord_ratio if opt.release_time is None
-                   else np.zeros(E.shape[1], bool))
-        hit = np.flatnonzero(bad | tension | ground | past | rel)
-        if hit.size == 0:
+            lost = ~np.all(np.isfinite(E), axis=0)
+            g = {"lost": np.where(lost, 1.0, -1.0),
+                 "tension": -E[ie["Rn_N"]],
+                 "ground": GROUND_Y - E[ie["lowest_y_m"]],
+                 "past_vertical": E[ie["pole_angle_rad"]] - (math.pi / 2 + PAST_VERTICAL_MARGIN),
+                 "release": (E[ie["chord_ratio"]] - opt.release_chord_ratio
+                             if opt.release_time is None else np.full(E.shape[1], -np.inf))}
+            hit = {"lost": lost,
+                   "tension": (g["tension"] > 0.0) | (E[ie["pole_xh_nondim"]] <= 0.0),
+                   "ground": g["ground"] > 0.0,
+                   "past_vertical": g["past_vertical"] > 0.0,
+                   "release": g["release"] >= 0.0}
+        return g, hit
+
+    def _events(self, E, ie, opt):
+        """The first event among the columns of E, classified in the fixed order of
+        ``EVENT_KINDS`` (RK4, whose steps are its samples): (index, kind, msg) or None."""
+        _, hit = self._event_values(E, ie, opt)
+        flagged = np.flatnonzero(np.any([hit[k] for k in EVENT_KINDS], axis=0))
+        if flagged.size == 0:
             return None
-        i = int(hit[0])
-        e = E[:, i]
-        if bad[i]:
-            return i, "no_pole_solution", "the pole solution was lost (non-finite forces)"
-        if tension[i]:
-            return i, "no_pole_solution", (f"no compressive pole solution (Rn = "
-                                           f"{e[ie['Rn_N']]:.0f} N): the pole would pull "
-                                           "on the box")
-        if ground[i]:
-            return i, "below_ground", (f"the athlete went below ground (lowest point "
-                                       f"y = {e[ie['lowest_y_m']]:.3f} m)")
-        if past[i]:
-            return i, "pole_past_vertical", (
-                f"the pole rotated {math.degrees(e[ie['pole_angle_rad']] - math.pi / 2):.0f}"
-                " deg past vertical before it straightened")
-        return i, "release", ""
+        i = int(flagged[0])
+        kind = next(k for k in EVENT_KINDS if hit[k][i])
+        if kind == "release":
+            return i, "release", ""
+        return i, EVENT_OUTCOMES[kind], _event_message(kind, E[:, i], ie)
+
+    def _first_event(self, kinds, lo, hi, prof, par, opt, ie, target):
+        """The earliest of the events ``kinds`` that have happened by the sample ``hi`` but not
+        at the sample ``lo`` ((t, x, z, q, events) each): (kind, time, (x, z, q, events)).
+
+        Each event's time is located separately: the release chord by the cubic Hermite
+        interpolant of the chord between the two samples (``_locate_release``), every other
+        event by the Illinois method on its event function, each value by one integrator call
+        from ``lo`` (``EVENT_TOL``). A lost pole solution (non-finite values) is located first,
+        by bisection; the events that have happened at the last finite state are then located
+        before it."""
+        t_lo, x_lo, z_lo, q_lo, _ = lo
+
+        def at(t):
+            """(x, z, q, events) at t from the sample lo, or None if the integrator fails."""
+            seg = self._integrate(x_lo, z_lo, t_lo, t - t_lo, prof, par, 1)
+            if seg is None:
+                return None
+            xc, zc, qc = seg[1][:, 0], seg[2][:, 0], seg[3][:, 0] + q_lo
+            return xc, zc, qc, np.asarray(self.model.events_f(xc, zc, prof.value(t),
+                                                               par)).ravel()
+
+        if "lost" in kinds:
+            t_a, s_a, t_b, s_b = self._root("lost", lo, hi, at, opt, ie)
+            _, hit = self._event_values(s_a[3][:, None], ie, opt)
+            kinds = [k for k in EVENT_KINDS if k != "lost" and hit[k][0]]
+            if not kinds:      # the last finite state ends the trajectory
+                return "lost", t_b, s_a
+            hi = (t_a,) + tuple(s_a)
+        found = []
+        for k in kinds:
+            if k == "release":
+                tr = self._locate_release(lo[1], lo[2], hi[1], hi[2], lo[0], hi[0], prof, par,
+                                          target)
+                found.append((tr, EVENT_KINDS.index(k), k, None))
+            else:
+                _, _, t_b, s_b = self._root(k, lo, hi, at, opt, ie)
+                found.append((t_b, EVENT_KINDS.index(k), k, s_b))
+        te, _, kind, st = min(found, key=lambda f: f[:2])
+        return kind, te, st
+
+    def _root(self, kind, lo, hi, at, opt, ie):
+        """Bracket [t_a, t_b] of width <= EVENT_TOL round the zero of ``kind``'s event function
+        between the samples lo (not happened) and hi (happened): (t_a, state_a, t_b, state_b),
+        state = (x, z, q, events). Illinois (regula falsi with halving of a retained end's
+        value; Dowell & Jarratt 1971), bisection where a value is not finite or the
+        integrator fails (a failure counts as "happened")."""
+        def value(ev):
+            g, hit = self._event_values(ev[:, None], ie, opt)
+            return float(g[kind][0]), bool(hit[kind][0])
+
+        t_a, s_a = lo[0], tuple(lo[1:])
+        t_b, s_b = hi[0], tuple(hi[1:])
+        f_a, f_b = value(s_a[3])[0], value(s_b[3])[0]
+        side = 0
+        for it in range(100):
+            w = t_b - t_a
+            if w <= self.EVENT_TOL:
+                break
+            if kind != "lost" and np.isfinite(f_a) and np.isfinite(f_b) and f_b > f_a \
+                    and it % 8 != 7:
+                c = t_b - f_b * w / (f_b - f_a)
+                c = min(max(c, t_a + 1e-3 * w), t_b - 1e-3 * w)
+            else:
+                c = t_a + 0.5 * w
+            s_c = at(c)
+            if s_c is None:
+                f_c, happened = math.nan, True
+            else:
+                f_c, happened = value(s_c[3])
+                happened = happened or not np.isfinite(f_c)
+            if happened:
+                t_b, f_b, s_b = c, f_c, s_c
+                if side == 1:
+                    f_a *= 0.5
+                side = 1
+            else:
+                t_a, f_a, s_a = c, f_c, s_c
+                if side == -1:
+                    f_b *= 0.5
+                side = -1
+        if s_b is None or not np.all(np.isfinite(s_b[3])):
+            s_b = s_a       # the trajectory ends at the last finite state
+        return t_a, s_a, t_b, s_b
 
     # ---------------------------------------------------------------------------------------
     def _run_rk4(self, polesolver, pole, x0, z0, prof, par, opt, bar):
@@ -501,6 +618,20 @@ class Simulator:
 
 class _PoleLost(Exception):
     pass
+
+
+def _event_message(kind, e, ie):
+    """The reason of a failure event ``kind`` (EVENT_KINDS), from the event values e there."""
+    if kind == "lost":
+        return "the pole solution was lost (non-finite forces)"
+    if kind == "tension":
+        rn = e[ie["Rn_N"]]
+        how = f"Rn = {rn:.0f} N" if rn < -0.5 else "Rn falls to 0 N"
+        return f"no compressive pole solution ({how}): the pole would pull on the box"
+    if kind == "ground":
+        return (f"the athlete went below ground (lowest point y = {e[ie['lowest_y_m']]:.3f} m)")
+    return (f"the pole rotated {math.degrees(e[ie['pole_angle_rad']] - math.pi / 2):.0f} deg "
+            "past vertical before it straightened")
 
 
 def summarise(cols, model, pole, released, bar_zone=BAR_ZONE):
