@@ -330,3 +330,51 @@ def test_failures_are_located_whatever_the_output_rate(case, outcome):
     assert max(t) - min(t) < 1e-6
     assert len({r.reason for r in runs}) == 1
 
+
+# ------------------------------------------------------------------ work and summary (issue 9)
+@pytest.mark.parametrize("case", ["large wrist torque", "stiff pole B = 9000", "zero torques",
+                                  "pole lost at take-off"])
+def test_net_work_never_exceeds_positive_work(model, case):
+    """Issue 9: a failed vault reported more net than positive wrist work (net 55371 J,
+    positive 55173 J for the large wrist torque at 500 Hz): the last row lay beyond the
+    failure, where the tension-branch continuation gives another wrist rate, and the positive
+    work was a trapezoid of max(P, 0) on the output grid while the net work is exact. Now the
+    last row is at the event and the positive work is W + int max(-P, 0) dt, a quadrature of
+    the integrator: W_net <= W_pos on every row of every joint, at any output rate."""
+    sim = Simulator(model, rtol=1e-10, atol=1e-10)
+    pole, prof = POLE, PROFILE
+    if case == "large wrist torque":
+        prof = PiecewiseLinear([0, 0.2], [[0, 0], [1500, 0]])
+    elif case == "stiff pole B = 9000":
+        pole = PoleProperties(9000.0, 4.57)
+    elif case == "zero torques":
+        prof = None
+    else:
+        prof = PiecewiseLinear([0.0], [[3000.0, 0.0]])
+    for rate in (100.0, 500.0):
+        r = sim.run(pole, X0, prof, SimOptions(output_rate=rate))
+        assert r.outcome != "valid"
+        c, s = r.columns, r.summary
+        for j in (1, 2):
+            net, pos = c[f"W{j}_J"], c[f"W{j}_pos_J"]
+            assert np.all(np.isfinite(net)) and np.all(np.isfinite(pos))
+            assert np.all(net <= pos + 1e-9 * (1.0 + np.abs(pos))), (case, j)
+            assert s[f"W{j}_net_J"] <= s[f"W{j}_pos_J"] + 1e-9 * (1.0 + abs(s[f"W{j}_pos_J"]))
+        assert np.all(np.isfinite(c["W1_J"]))
+
+
+def test_positive_work_is_the_integral_of_the_positive_power(ref):
+    """W_pos (an integrator quadrature) is the integral of max(P, 0): the trapezoid on a
+    20 kHz grid agrees within 0.05 J (measured 0.031 J wrist, 0.002 J shoulder; the wrist
+    rate jumps at the torque knots, so the trapezoid converges only at first order). At the
+    500 Hz output rate the trapezoid, the former method, was 1.2 J off at the wrist."""
+    fine = Simulator(VaultModel(REIJNE2016_SEGMENTS)).run(POLE, X0, PROFILE,
+                                                         SimOptions(output_rate=20000.0))
+    c = fine.columns
+    for j in (1, 2):
+        Pp = np.maximum(c[f"P{j}_W"], 0.0)
+        trap = float(np.sum(0.5 * (Pp[1:] + Pp[:-1]) * np.diff(c["time_s"])))
+        assert c[f"W{j}_pos_J"][-1] == pytest.approx(trap, abs=0.05)
+        assert ref.summary[f"W{j}_pos_J"] == pytest.approx(fine.summary[f"W{j}_pos_J"],
+                                                           abs=1e-6)
+

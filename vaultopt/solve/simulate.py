@@ -106,12 +106,19 @@ class Simulator:
         h, ua, sl, par = p[1], p[2:2 + nu], p[2 + nu:2 + 2 * nu], p[2 + 2 * nu:]
         u = ua + sl * (h * tau)
         xdot, r = m.dae_f(x, z, u, par)
-        quad = m.quad_f(x, z, u, sl, par)
+        # quadratures: the model's (beta dM1/dt for W1 by parts, M_j dtheta_j/dt for j >= 2)
+        # and the negative part of every joint power, max(-P_j, 0), so that the positive work
+        # W_j+ = W_j + int max(-P_j, 0) dt is exact and never below the net work W_j
+        s = m.sym
+        neg = ca.fmax(-ca.vertcat(*m.expr["powers"]), 0.0)
+        self._quad_f = ca.Function("vault_quads", [s.x, s.z, s.u, s.ud, s.par],
+                                   [ca.vertcat(m.quad_f(s.x, s.z, s.u, s.ud, s.par), neg)])
+        quad = self._quad_f(x, z, u, sl, par)
         self._dae = {"x": x, "z": z, "p": p, "t": tau, "ode": h * xdot, "alg": r,
                      "quad": h * quad}
         self._integrators = {}
         self._maps = {}
-        self.nquad = nu
+        self.nquad = 2 * nu
 
     def _map(self, f, n):
         """f.map(n), cached (building a map costs about as much as evaluating it)."""
@@ -499,7 +506,7 @@ class Simulator:
             if not s.ok:
                 raise _PoleLost(s.message)
             xd = np.asarray(f(x, s.z, u, par)[0]).ravel()
-            w = np.asarray(m.quad_f(x, s.z, u, prof.slope(t), par)).ravel()
+            w = np.asarray(self._quad_f(x, s.z, u, prof.slope(t), par)).ravel()
             return xd, s.z, w
 
         def step(t, x, z, W, hh):
@@ -589,12 +596,11 @@ class Simulator:
         # W1 = int M1 dbeta = [M1 beta] - int beta dM1 (by parts; exact with the quadrature)
         M1, beta = cols["M1_Nm"], cols["beta_rad"]
         cols["W1_J"] = M1 * beta - M1[0] * beta[0] - W[0]
+        cols["W1_J"][0] = 0.0   # by definition (also where beta(0) is not finite)
         for j in range(1, m.nu):
             cols[f"W{j + 1}_J"] = W[j]
-        for j in range(m.nu):  # positive work: trapezoid of max(P, 0) on the output grid
-            Pp = np.maximum(cols[f"P{j + 1}_W"], 0.0)
-            cols[f"W{j + 1}_pos_J"] = np.concatenate(
-                [[0.0], np.cumsum(0.5 * (Pp[1:] + Pp[:-1]) * np.diff(t))])
+        for j in range(m.nu):  # positive work: net work + the quadrature of max(-P, 0)
+            cols[f"W{j + 1}_pos_J"] = cols[f"W{j + 1}_J"] + W[m.nu + j]
         return cols
 
     def _finish(self, cols, outcome, reason, t_rel, released, pole, opt, bar):
