@@ -56,7 +56,7 @@ def plausibility(res, problem):
     """Numbers that reveal implausible optima (huge powers, arms swinging round the hands...)."""
     c, s = res.sim.columns, res.sim.summary
     nu = wf.model_for(problem).nu
-    E0 = s["energy_takeoff_J"] - wf.model_for(problem).chain.total_mass * 9.81 * 0.20
+    E0 = s["energy_takeoff_J"]   # above ground
     out = dict(peak_x_m=s["peak_x_m"], release_time_s=res.T,
                P1_peak_W=s["P1_peak_W"], P2_peak_W=s["P2_peak_W"],
                P_min_W=[float(np.min(c[f"P{j + 1}_W"])) for j in range(nu)],

@@ -42,7 +42,7 @@ from vaultopt.solve import workflows as wf
 from vaultopt.problem import TorqueProfile
 import dataclasses
 
-from vaultopt.model.constants import G, GROUND_Y
+from vaultopt.model.constants import GROUND_Y
 from vaultopt.solve.simulate import Simulator
 
 BAR_MARGIN = 0.01
@@ -176,7 +176,7 @@ class Shooting:
         pa = s["pole_angle_release_rad"] - math.pi / 2
         phi, body = s["phi_release_rad"], s["body_angle_release_rad"]
         vx, vy = s["com_vx_release_mps"], s["com_vy_release_mps"]
-        E0 = s["energy_takeoff_J"] - self.m.chain.total_mass * G * GROUND_Y
+        E0 = s["energy_takeoff_J"]   # above ground
         Wpos = sum(s[f"W{j + 1}_pos_J"] for j in range(self.nu))
         g.append(np.array([
             lim.release_pole_angle_max - pa, lim.release_pole_angle_max + pa,

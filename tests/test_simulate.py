@@ -378,3 +378,37 @@ def test_positive_work_is_the_integral_of_the_positive_power(ref):
         assert ref.summary[f"W{j}_pos_J"] == pytest.approx(fine.summary[f"W{j}_pos_J"],
                                                            abs=1e-6)
 
+
+def test_decathlon_points_only_for_a_valid_vault(sim, ref):
+    """Issue 9: no points for a thrown-back vault (it scored 1166) or a peak outside the bar
+    zone (1192): None, and the reason in decathlon_points_reason (null / text in JSON)."""
+    assert ref.summary["decathlon_points"] == decathlon_points(ref.summary["peak_height_m"])
+    assert ref.summary["decathlon_points_reason"] is None
+    back = sim.run(POLE, X0, None, SimOptions())
+    outside = sim.run(POLE, X0, PROFILE, SimOptions(), bar_zone=(0.5, 1.0))
+    assert (back.outcome, outside.outcome) == ("thrown_back", "peak_outside_bar_zone")
+    for r in (back, outside):
+        s = r.summary
+        assert r.released and math.isfinite(s["peak_height_m"])
+        assert s["decathlon_points"] is None
+        assert r.outcome in s["decathlon_points_reason"]
+    lost = sim.run(POLE, X0, PiecewiseLinear([0, 0.2], [[0, 0], [1500, 0]]), SimOptions())
+    assert lost.summary["decathlon_points"] is None and "Rn" in \
+        lost.summary["decathlon_points_reason"]
+    # a later reclassification (optimise: released at T short of the straight pole) too
+    r = sim.run(POLE, X0, PROFILE, SimOptions())
+    r.set_outcome("no_release", "short of the release chord")
+    assert r.summary["outcome"] == "no_release" and r.summary["decathlon_points"] is None
+
+
+def test_takeoff_energy_is_measured_above_ground(ref):
+    """Issue 9: energy_takeoff_J is the take-off energy above ground (3831.0 J for the
+    reference take-off: 3968.3 J from the origin less m g 0.20 m), the reference of the work
+    limit and the efficiency; the trajectory and the energy balance keep the origin."""
+    s, c = ref.summary, ref.columns
+    assert s["energy_takeoff_J"] == pytest.approx(3831.0, abs=0.05)
+    assert c["E_total_J"][0] - s["energy_takeoff_J"] == pytest.approx(70 * 9.81 * 0.20)
+    W = s["W1_net_J"] + s["W2_net_J"]
+    assert s["efficiency_ratio"] == pytest.approx(
+        70 * 9.81 * s["peak_height_m"] / (s["energy_takeoff_J"] + W))
+    assert s["energy_balance_max_abs_J"] < 1e-4

@@ -43,7 +43,8 @@ def cmd_optimise(a) -> int:
         state, what = "NOT CONVERGED", "last iterate: peak CoM height"
     print(f"{state} ({res.status}); {what} {res.peak_height_m:.3f} m "
           f"(re-simulated {s['peak_height_m']:.3f} m) at x = {res.peak_x_m:+.3f} m, "
-          f"release {res.T:.3f} s, {s['decathlon_points']} decathlon points")
+          f"release {res.T:.3f} s, "
+          f"{'no' if s.get('decathlon_points') is None else s['decathlon_points']} decathlon points")
     print(f"work: wrist {s['W1_pos_J']:.0f} J, shoulder {s['W2_pos_J']:.0f} J positive; "
           f"peak power {s['P1_peak_W']:.0f} W / {s['P2_peak_W']:.0f} W; min chord "
           f"{s['min_chord_ratio']:.3f} L; peak Rn {s['max_Rn_N']:.0f} N")

@@ -19,7 +19,8 @@ def _fmt_summary(s: dict) -> str:
         lines.append(f"release at t = {s['release_time_s']:.3f} s; peak CoM height "
                      f"{s['peak_height_m']:.3f} m above ground at x = {s['peak_x_m']:+.3f} m "
                      f"({'in' if s['in_bar_zone'] else 'outside'} the bar zone); "
-                     f"decathlon points {s['decathlon_points']}")
+                     + (f"decathlon points {s['decathlon_points']}"
+                        if s.get("decathlon_points") is not None else "no decathlon points"))
         lines.append(f"thesis arms-CoM height {s['peak_height_arms_m']:.3f} m; energy efficiency "
                      f"{s['efficiency_ratio']:.3f}")
     else:

@@ -203,10 +203,8 @@ def _check_release_chord(sim: SimResult, ratio: float, tol: float = 1e-3) -> Non
     short of it. Such a vault is not a valid release; say so in its outcome."""
     c = float(sim.columns["chord_ratio"][-1])
     if sim.released and c < ratio - tol:
-        sim.outcome = "no_release"
-        sim.reason = (f"at the release time the chord is {c:.4f} L, short of {ratio:.2f} L: "
-                      "the pole is not straight, this is not a valid release")
-        sim.summary["outcome"], sim.summary["outcome_reason"] = sim.outcome, sim.reason
+        sim.set_outcome("no_release", f"at the release time the chord is {c:.4f} L, short of "
+                        f"{ratio:.2f} L: the pole is not straight, this is not a valid release")
 
 
 def _diagnose(problem: Problem, cols, prof0, T0, progress) -> str | None:

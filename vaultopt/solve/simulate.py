@@ -69,6 +69,20 @@ class SimResult:
     def t(self):
         return self.columns["time_s"]
 
+    def set_outcome(self, outcome: str, reason: str) -> None:
+        """Classify the vault (``OUTCOMES``): the outcome, its reason and, in the summary, the
+        outcome keys and the decathlon points, which only a valid vault scores (None otherwise,
+        with the reason in ``decathlon_points_reason``)."""
+        self.outcome, self.reason = outcome, reason
+        s = self.summary
+        s["outcome"], s["outcome_reason"] = outcome, reason
+        if outcome == "valid":
+            s["decathlon_points"] = decathlon_points(s["peak_height_m"])
+            s["decathlon_points_reason"] = None
+        else:
+            s["decathlon_points"] = None
+            s["decathlon_points_reason"] = f"not a valid vault ({outcome}): {reason}"
+
 
 def as_profile(torques, n_joints):
     """The torques as a TorqueProfile (None: no torque at any joint)."""
@@ -617,9 +631,10 @@ class Simulator:
                           f"[{bar[0]:.2f}, {bar[1]:.2f}] m")
             else:
                 outcome, reason = "valid", OUTCOMES["valid"]
-        summ["outcome"], summ["outcome_reason"] = outcome, reason
-        return SimResult(columns=cols, outcome=outcome, reason=reason, release_time=t_rel,
-                         released=released, summary=summ)
+        res = SimResult(columns=cols, outcome=outcome, reason=reason, release_time=t_rel,
+                        released=released, summary=summ)
+        res.set_outcome(outcome, reason)
+        return res
 
 
 class _PoleLost(Exception):
@@ -641,7 +656,13 @@ def _event_message(kind, e, ie):
 
 
 def summarise(cols, model, pole, released, bar_zone=BAR_ZONE):
-    """Summary numbers of a trajectory: flight, works, powers, extreme pole loads, energies."""
+    """Summary numbers of a trajectory: flight, works, powers, extreme pole loads, energies.
+
+    ``energy_takeoff_J`` is the take-off energy above ground (kinetic + potential above
+    y = GROUND_Y + pole strain), the reference of the work limit and of ``efficiency_ratio``;
+    the trajectory's ``E_total_J`` and the energy balance measure potential energy from the
+    origin (the pin, 0.20 m below ground). The decathlon points are set once the outcome is
+    known (``SimResult.set_outcome``)."""
     last = {k: float(v[-1]) for k, v in cols.items()}
     fl = flight(last["com_x_m"], last["com_y_m"], last["com_vx_mps"], last["com_vy_mps"],
                 last["y1_m"], last["vy1_mps"], bar_x=bar_zone)
@@ -650,22 +671,25 @@ def summarise(cols, model, pole, released, bar_zone=BAR_ZONE):
                   in_bar_zone=False, peak_height_arms_m=float("nan"))
     E0 = float(cols["E_total_J"][0])
     W = sum(float(cols[f"W{j + 1}_J"][-1]) for j in range(model.nu))
+    # the balance in the energies of the columns (potential energy from the origin)
     balance = cols["E_total_J"] - sum(cols[f"W{j + 1}_J"] for j in range(model.nu)) - E0
     M_total = model.chain.total_mass
-    # energy above ground for the efficiency ratio (thesis 3.2)
-    E_in = E0 - M_total * G * GROUND_Y + W
-    eff = (M_total * G * fl["peak_height_m"] / E_in) if released else float("nan")
+    # the take-off energy above ground, as the work limit and the efficiency (thesis 3.2) use
+    E0_ground = E0 - M_total * G * GROUND_Y
+    eff = (M_total * G * fl["peak_height_m"] / (E0_ground + W)) if released else float("nan")
     s = dict(peak_height_m=fl["peak_height_m"], peak_x_m=fl["peak_x_m"],
              peak_height_arms_m=fl.get("peak_height_arms_m", float("nan")),
              time_to_peak_s=fl["time_to_peak_s"], in_bar_zone=fl["in_bar_zone"],
              release_time_s=last["time_s"], released=released,
-             decathlon_points=decathlon_points(fl["peak_height_m"]) if released else 0,
+             decathlon_points=None,   # only for a valid vault: SimResult.set_outcome
+             decathlon_points_reason="the outcome is not classified yet",
              efficiency_ratio=eff,
              min_chord_ratio=float(np.min(cols["chord_ratio"])),
              max_Rn_N=float(np.max(cols["Rn_N"])), max_pole_force_N=float(np.max(cols["pole_force_N"])),
              max_bending_moment_Nm=float(np.max(cols["max_bending_Nm"])),
              max_E_pole_J=float(np.max(cols["E_pole_J"])),
-             energy_takeoff_J=E0, energy_balance_max_abs_J=float(np.max(np.abs(balance))),
+             energy_takeoff_J=E0_ground,
+             energy_balance_max_abs_J=float(np.max(np.abs(balance))),
              com_vx_release_mps=last["com_vx_mps"], com_vy_release_mps=last["com_vy_mps"],
              com_x_release_m=last["com_x_m"], com_y_release_m=last["com_y_m"],
              pole_angle_release_rad=last["pole_angle_rad"], chord_ratio_release=last["chord_ratio"],
