@@ -1,0 +1,228 @@
+"""check_limits: every limit of problem.limits on a simulated vault, at every output sample.
+
+(a) A synthetic trajectory that meets every limit, then broken at one instant for one limit at a
+time: exactly that limit is reported. (b) The shipped optimiser results, re-simulated.
+"""
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vaultopt.model.torques import TorqueProfile
+from vaultopt.problem import load_problem, problem_from_dict
+from vaultopt.problem.tables import LIMITS, limit_keys
+from vaultopt.solve import workflows as wf
+from vaultopt.solve.limits_check import ABS_TOL, Violation, check_limits
+from vaultopt.solve.simulate import SimResult
+
+ROOT = Path(__file__).resolve().parents[1]
+REF = ROOT / "problems" / "reijne2016.toml"
+T = np.linspace(0.0, 0.9, 451)
+PROFILE = TorqueProfile([0.0, 0.3, 0.6, 0.9], [[0, 0], [100, 200], [100, 300], [0, 100]])
+E0 = 3968.3          # J from the origin; above ground 3831.0 J, 20 % of it 766.2 J
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return load_problem(REF)
+
+
+def clean_columns():
+    """A vault that meets every default limit (2 joints, the reference athlete of 70 kg)."""
+    n = T.size
+    M = PROFILE.value(T)
+    c = {"time_s": T.copy(), "M1_Nm": M[:, 0], "M2_Nm": M[:, 1],
+         "dbeta_radps": np.full(n, 1.0), "dphi_radps": np.full(n, 1.0),
+         "dtheta_radps": np.full(n, 2.0), "theta_rad": np.linspace(0.0, 3.0, n),
+         "beta_rad": 1.3 + 0.5 * np.sin(5 * T), "Rn_N": np.full(n, 1000.0),
+         "max_bending_Nm": np.full(n, 2000.0), "lowest_y_m": np.full(n, 0.5),
+         "pole_angle_rad": np.full(n, math.pi / 2 + 0.1), "phi_rad": np.full(n, 0.3),
+         "body_angle_rad": np.full(n, 3.0), "com_x_m": np.full(n, -0.1),
+         "com_y_m": np.full(n, 4.5), "com_vx_mps": np.full(n, -1.0),
+         "com_vy_mps": np.full(n, 1.0), "W1_pos_J": np.linspace(0, 100, n),
+         "W2_pos_J": np.linspace(0, 500, n), "E_total_J": np.full(n, E0)}
+    return c
+
+
+def sim_of(cols, released=True):
+    return SimResult(columns=cols, outcome="valid", reason="", release_time=float(T[-1]),
+                     released=released)
+
+
+def _set(c, name, value, i=200):
+    c[name] = c[name].copy()
+    c[name][i] = value
+
+
+def _knot(prof, t, j, value):
+    """The profile with a knot at t where joint j has ``value`` (the others unchanged)."""
+    i = int(np.searchsorted(prof.time, t))
+    m = prof.value(t)
+    m[j] = value
+    return TorqueProfile(np.insert(prof.time, i, t), np.insert(prof.M, i, m, axis=0))
+
+
+#: one broken limit per case: (the key reported, how the clean vault is broken)
+BROKEN = {
+    # lengthening (M1 w < 0), so that only the torque bound applies
+    "M1_max": lambda c, p: (_set(c, "M1_Nm", -520.0), p)[1],
+    "M2_max": lambda c, p: (_set(c, "M2_Nm", 510.0), _set(c, "dtheta_radps", -1.0), p)[2],
+    "dM1_max": lambda c, p: _knot(p, 0.31, 0, 160.0),   # (160 - 100) / 0.01 s = 6000 N m/s
+    "dM2_max": lambda c, p: _knot(p, 0.61, 1, 370.0),   # (370 - 300) / 0.01 s = 7000 N m/s
+    "M1_omega0": lambda c, p: (_set(c, "dbeta_radps", 9.0), _set(c, "M1_Nm", 300.0), p)[2],
+    "M2_omega0": lambda c, p: (_set(c, "dtheta_radps", 9.0), p)[1],   # 200 N m < M2 233 N m
+    "omega_max": lambda c, p: (_set(c, "dphi_radps", -10.5), p)[1],
+    "theta_min": lambda c, p: (_set(c, "theta_rad", -0.6), p)[1],
+    "theta_max": lambda c, p: (_set(c, "theta_rad", 3.7), p)[1],
+    "beta_min": lambda c, p: (_set(c, "beta_rad", c["beta_rad"][0] - 0.9), p)[1],
+    "beta_max": lambda c, p: (_set(c, "beta_rad", c["beta_rad"][0] + 0.9), p)[1],
+    "pole_moment_max": lambda c, p: (_set(c, "max_bending_Nm", 3100.0), p)[1],
+    "pole_force_max": lambda c, p: (_set(c, "Rn_N", 4100.0), p)[1],
+    "Rn_min": lambda c, p: (_set(c, "Rn_N", 40.0), p)[1],
+    "ground_clearance": lambda c, p: (_set(c, "lowest_y_m", 0.19), p)[1],
+    "release_pole_angle_max": lambda c, p: (_set(c, "pole_angle_rad", math.pi / 2 - 0.4, -1),
+                                            p)[1],
+    "release_phi_max": lambda c, p: (_set(c, "phi_rad", 0.7, -1), p)[1],
+    "release_body_min": lambda c, p: (_set(c, "body_angle_rad", 2.3, -1), p)[1],
+    "bar_x_min": lambda c, p: (_set(c, "com_x_m", -0.9, -1), p)[1],     # peak at -1.00 m
+    "bar_x_max": lambda c, p: (_set(c, "com_x_m", 0.2, -1), p)[1],      # peak at +0.10 m
+    "work_fraction_max": lambda c, p: (_set(c, "W2_pos_J", 700.0, -1), p)[1],   # 800 J
+}
+
+
+def test_a_clean_vault_breaks_no_limit(problem):
+    assert check_limits(problem, sim_of(clean_columns()), PROFILE) == []
+
+
+def test_every_limit_is_checked():
+    """Each key of LIMITS (for joints 1 and 2) has its broken case below."""
+    assert set(BROKEN) == set(limit_keys(2))
+    assert len(limit_keys(2)) == len(LIMITS) + len([s for s in LIMITS if s.kind == "per_joint"])
+
+
+@pytest.mark.parametrize("key", list(BROKEN))
+def test_one_broken_limit_is_reported_alone(problem, key):
+    """Break one limit at one instant: that limit, and only it, is reported, at that instant."""
+    c = clean_columns()
+    prof = BROKEN[key](c, PROFILE)
+    found = check_limits(problem, sim_of(c), prof)
+    assert [v.key for v in found] == [key], [v.words for v in found]
+    v = found[0]
+    assert v.excess > 0 and v.words.startswith(v.quantity)
+    if key.startswith(("release", "bar", "work")):
+        assert v.time == pytest.approx(T[-1])
+    elif key == "dM1_max":
+        assert v.time == pytest.approx(0.30) and v.value == pytest.approx(6000.0)
+    elif key == "dM2_max":
+        assert v.time == pytest.approx(0.60) and v.value == pytest.approx(7000.0)
+    else:
+        assert v.time == pytest.approx(T[200])
+
+
+def test_words_name_the_joint_the_limit_and_the_instant(problem):
+    c = clean_columns()
+    _set(c, "dbeta_radps", 3.66, 0)
+    _set(c, "M1_Nm", 493.0, 0)
+    v, = check_limits(problem, sim_of(c), PROFILE)
+    assert (v.key, v.unit) == ("M1_omega0", "N m")
+    assert v.bound == pytest.approx(500 * (1 - 3.66 / 20))
+    assert v.words == ("wrist torque 493 N m above its torque-velocity limit 408 N m "
+                       "at t = 0.000 s")
+    c = clean_columns()
+    _set(c, "dtheta_radps", -10.06, 163)      # lengthening: no torque-velocity limit
+    v, = check_limits(problem, sim_of(c), PROFILE)
+    assert v.words == "shoulder angular velocity -10.06 rad/s below the limit -10 rad/s at " \
+                      f"t = {T[163]:.3f} s"
+    assert str(Violation("Rn_min", "pole normal force", 40.0, 50.0, 0.5, "N")) == \
+        "pole normal force 40 N below the limit 50 N at t = 0.500 s"
+
+
+def test_within_the_tolerance_is_not_a_violation(problem):
+    """A value beyond its bound by less than 1e-6 relative plus ABS_TOL[unit] is accepted."""
+    for over, expected in ((1e-3, []), (0.1, ["pole_force_max"])):
+        c = clean_columns()
+        _set(c, "Rn_N", 4000.0 + over)
+        assert [v.key for v in check_limits(problem, sim_of(c), PROFILE)] == expected
+    assert ABS_TOL["N"] < 1e-3 < 4000.0 * 1e-6 + ABS_TOL["N"]
+
+
+def test_release_conditions_only_for_a_released_vault(problem):
+    c = clean_columns()
+    _set(c, "phi_rad", 0.7, -1)
+    _set(c, "W2_pos_J", 700.0, -1)
+    assert check_limits(problem, sim_of(c, released=False), PROFILE) == []
+
+
+def test_a_simulated_vault(problem):
+    """On the reference problem's own hand-tuned vault (IDAS, 500 Hz) the check names what
+    that vault exceeds in words; the hand-tuned profile was not optimised under the limits."""
+    sim = wf.simulate_problem(problem)
+    found = check_limits(problem, sim)
+    assert all(isinstance(v, Violation) and v.words for v in found)
+    assert {v.key for v in found} <= set(limit_keys(problem.n_joints))
+
+
+# ------------------------------------------------------------------ the shipped results
+SHIPPED = sorted(p.parent.name for p in (ROOT / "results").glob("*/optimal_problem.toml"))
+
+
+def shipped_problem(name):
+    """results/<name>/optimal_problem.toml. Limit keys that the problem format no longer knows
+    (chord_margin, release_chord_min: never imposed, removed in 07531d3) are left out."""
+    d = tomllib.loads((ROOT / "results" / name / "optimal_problem.toml").read_text())
+    n = len(d["athlete"]["segments"])
+    d["limits"] = {k: v for k, v in d.get("limits", {}).items() if k in limit_keys(n)}
+    return problem_from_dict(d, path=str(ROOT / "results" / name / "optimal_problem.toml"))
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    """name -> (problem, re-simulated vault released at the solution's release time, solution)"""
+    out = {}
+    for name in SHIPPED:
+        prob = shipped_problem(name)
+        sol = json.loads((ROOT / "results" / name / "solution.json").read_text())
+        sim = wf.simulate_problem(prob, release_time=sol["release_time_s"])
+        out[name] = (prob, sim, sol)
+    return out
+
+
+def test_the_shipped_results_are_found():
+    assert {"reijne2016", "reijne2016-pole"} <= set(SHIPPED)
+
+
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_result_replays_its_height(shipped, name):
+    prob, sim, sol = shipped[name]
+    assert sim.outcome == "valid"
+    assert sim.summary["peak_height_m"] == pytest.approx(sol["resimulated_peak_height_m"],
+                                                         abs=1e-6)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "known: the NLP imposes no limit at t = 0 (it is being fixed); the shipped optima exceed the "
+    "wrist torque-velocity limit there, reijne2016 by 85 N m (493 N m at 3.66 rad/s against "
+    "408 N m), reijne2016-pole by 79 N m. Regenerate results/ with the fixed NLP and remove "
+    "this mark."))
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_result_holds_its_limits_at_take_off(shipped, name):
+    prob, sim, _ = shipped[name]
+    at0 = [v.words for v in check_limits(prob, sim) if v.time == sim.columns["time_s"][0]]
+    assert at0 == []
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured: between its collocation points the re-simulated optimum also exceeds limits that "
+    "the NLP imposes only at its points (reijne2016: shoulder torque-velocity by 3.8 N m at "
+    "0.260 s, shoulder angular velocity 10.06 rad/s at 0.326 s, arm angle at release 0.6003 rad, "
+    "positive work 20.03 % of the take-off energy; reijne2016-pole: shoulder torque-velocity by "
+    "2.7 N m, wrist angular velocity -10.0001 rad/s, body angle at release 2.3994 rad, work "
+    "20.02 %), beside the t = 0 violation above. Remove this mark when the optimum holds its "
+    "limits at every instant."))
+@pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_result_holds_every_limit_at_every_instant(shipped, name):
+    prob, sim, _ = shipped[name]
+    assert [v.words for v in check_limits(prob, sim)] == []
