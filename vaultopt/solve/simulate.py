@@ -1,15 +1,25 @@
 """Forward simulation of a vault: take-off state + torque profile -> trajectory, release, flight.
 
 Method: the index-1 DAE of vault.py (pole unknowns as algebraic states) integrated by SUNDIALS
-IDAS through CasADi (variable order BDF, error control on states and quadratures), chunk by chunk
+IDAS through CasADi (variable order BDF, error control on the states; the quadratures are
+integrated on the same steps, ``quad_err_con`` off: measured the same to ~3e-6), chunk by chunk
 between torque knots so that the piecewise-linear torque is smooth inside each call. The work of
 the joints is integrated as quadratures (W_j = int P_j dt, P1 = M1 dbeta/dt, P2 = M2 dtheta/dt),
 which makes the energy balance (kinetic + potential + strain - W1 - W2 = const) an independent
 check of the whole model. A fixed-step RK4 (the thesis's scheme, 4.6) with a warm-started Newton
 pole solve at every stage is available for comparison.
 
-Release: when the chord reaches ``release_chord_ratio`` * L (located to 1e-9 s by secant
-iterations), or at ``release_time``. Failed vaults are results, classified in ``outcome``.
+The positive work of joint j is W_j + int max(-P_j, 0) dt, the negative part a quadrature too:
+exact, never below the net work, independent of the output rate.
+
+Events (docs/model.md, "Events, independent of the output rate"): the release, when the chord
+reaches ``release_chord_ratio`` * L, or at ``release_time``; failures (the pole in tension, a
+body point below ground, the pole past vertical, a lost pole solution). In the first output
+sample interval where any has happened, each is located inside it (the release by the cubic
+Hermite interpolant of the chord, failures by the Illinois method on their event functions with
+the integrator) and the earliest wins; the outcome and its time do not depend on the output
+rate. Failed vaults are results, classified in ``outcome``; decathlon points only for a valid
+one (``SimResult.set_outcome``).
 
 ``Simulator(compiled=True)``: the same IDAS with its functions compiled to machine code
 (compiled.py, cached on disk), the same vault to ~1e-10 m in about 35 % less time.
