@@ -6,7 +6,9 @@ Jacobian mapping of the pole force, the elastica's forces and its strain energy,
 angle used for the work of M1 are all mutually consistent (none of them is derived from another).
 """
 
+import math
 import shutil
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -18,9 +20,13 @@ from vaultopt.model.pole import PoleProperties
 from vaultopt.model.flight import decathlon_points, flight
 from vaultopt.model.torques import TorqueProfile as PiecewiseLinear
 from vaultopt.model.vault import VaultModel
+from vaultopt.problem import load_problem, load_torques_csv, problem_from_dict
 from vaultopt.problem.types import Simulation as SimOptions
-from vaultopt.solve.simulate import Simulator
+from vaultopt.solve import workflows as wf
+from vaultopt.solve.simulate import PAST_VERTICAL_MARGIN, Simulator
 
+ROOT = Path(__file__).resolve().parents[1]
+REF = ROOT / "problems" / "reijne2016.toml"
 X0 = np.array([3.57, 1.72, 0.4, 0.0, -8.7, 1.2, 0.2, 0.0])
 POLE = PoleProperties(2522.0, 4.57)
 PROFILE = PiecewiseLinear([0, 0.3, 0.6, 1.0], [[0, 0], [100, 200], [100, 300], [0, 100]])
@@ -225,3 +231,184 @@ def test_compiled_falls_back_with_the_reason(model, ref, tmp_path, monkeypatch):
     r = s.run(POLE, X0, PROFILE, SimOptions())
     assert not s.compiled and s.compiled_error
     assert r.summary["peak_height_m"] == pytest.approx(ref.summary["peak_height_m"], abs=1e-12)
+
+
+# ------------------------------------------------------------------ events and output rate
+#: issue 10: the optimum (mesh 40) of a lighter, slower athlete, its torques rounded to 1 N m.
+#: At release (chord 0.99 L, Rn = 60 N) the box force falls to zero about a millisecond later;
+#: at 100 and 500 Hz both happen inside one output sample, and classifying that sample in a
+#: fixed order reported no_pole_solution (Rn = -42 N) at t = 0.924 s instead of the valid
+#: 6.303 m vault of 20 kHz.
+LIGHT_T = np.linspace(0.0, 0.92282, 41)
+LIGHT_M1 = [445, 330, 445, 480, 493, 493, 496, 478, 380, 265, 225, 340, 392, 397, 282, 167, 282,
+            397, 466, 463, 442, 351, 236, 120, 5, -21, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 37, 152,
+            268, 383, 498]
+LIGHT_M2 = [-336, -221, -105, 0, -109, -207, -91, 24, 0, 0, 0, 83, 115, 0, 0, 0, 11, 126, 241,
+            322, 276, 264, 278, 313, 360, 409, 447, 473, 489, 488, 474, 430, 389, 339, 299, 414,
+            346, 231, 115, 0, 0]
+RATES = (100.0, 500.0, 20000.0)
+
+
+def light_athlete():
+    """problems/reijne2016.toml with arms 19 kg, body 46 kg (5.2 kg m^2), take-off vx -8.6 m/s."""
+    d = load_problem(REF).to_dict()
+    arms, body = d["athlete"]["segments"]
+    arms["mass"], body["mass"], body["inertia"] = 19.0, 46.0, 5.2
+    d["takeoff"]["vx"] = -8.6
+    return problem_from_dict(d, path=str(REF))
+
+
+def replays(problem, torques=None, **kw):
+    return [wf.simulate_problem(problem, torques, output_rate=r, **kw) for r in RATES]
+
+
+def test_release_and_failure_in_one_sample_are_located():
+    """Issue 10: when one output sample holds both the release and the pole's loss of
+    compression, each event is located inside the sample and the earlier (the release) wins:
+    the same valid vault at 100, 500 and 20000 Hz (measured: release times within 1e-12 s,
+    heights within 1e-10 m; the bar is 1 cm)."""
+    prob = light_athlete()
+    runs = replays(prob, PiecewiseLinear(LIGHT_T, np.column_stack([LIGHT_M1, LIGHT_M2])))
+    for r in runs:
+        assert r.outcome == "valid", (r.reason, r.columns["time_s"].size)
+        assert r.columns["chord_ratio"][-1] == pytest.approx(0.99, abs=1e-9)
+        assert r.columns["Rn_N"][-1] > 0.0
+    h = [r.summary["peak_height_m"] for r in runs]
+    assert h[0] == pytest.approx(6.303, abs=1e-3)
+    assert max(h) - min(h) < 1e-6
+    assert max(r.release_time for r in runs) - min(r.release_time for r in runs) < 1e-6
+
+
+def test_shipped_optimum_replays_the_same_at_any_output_rate():
+    """`vaultopt simulate problems/reijne2016.toml --torques results/reijne2016/torques.csv`:
+    the same release (within 1e-6 s) and height (within 1 cm; measured 1e-10 m) at 100, 500 and
+    20000 Hz."""
+    prob = load_problem(REF)
+    prof = load_torques_csv(ROOT / "results" / "reijne2016" / "torques.csv", prob.n_joints)
+    runs = replays(prob, prof)
+    assert all(r.outcome == "valid" for r in runs)
+    tr = [r.release_time for r in runs]
+    h = [r.summary["peak_height_m"] for r in runs]
+    assert max(tr) - min(tr) < 1e-6
+    assert max(h) - min(h) < 1e-6
+
+
+@pytest.mark.parametrize("case,outcome", [
+    ("large wrist torque", "no_pole_solution"),
+    ("fast run-up", "pole_past_vertical"),
+    ("downward take-off", "below_ground"),
+])
+def test_failures_are_located_whatever_the_output_rate(case, outcome):
+    """A failure is located by root finding on its event function inside the output sample
+    where it is first seen (Rn = 0, lowest point at ground level, chord 0.35 rad past
+    vertical): the same outcome and time (within 1e-6 s) at 100, 500 and 20000 Hz, and the last
+    row lies on the event. The large wrist torque spins the athlete round the pole top: Rn is
+    below zero for only 2.5 ms (0.6102-0.6127 s) before the continuation turns compressive
+    again, shorter than a 100 Hz sample; events are looked for at least at 500 Hz
+    (Simulator.EVENT_RATE)."""
+    prob = load_problem(REF)
+    x0, prof = X0.copy(), PROFILE
+    if case == "large wrist torque":
+        prof = PiecewiseLinear([0, 0.2], [[0, 0], [1500, 0]])
+    elif case == "fast run-up":
+        x0[4] *= 1.25
+    else:
+        x0[5] = -3.6
+    runs = replays(prob, prof, x0=x0)
+    for r in runs:
+        assert r.outcome == outcome, r.reason
+        c = r.columns
+        assert all(np.isfinite(v[-1]) for v in c.values())
+        if outcome == "no_pole_solution":
+            assert abs(c["Rn_N"][-1]) < 1e-3 and "Rn falls to 0 N" in r.reason
+        elif outcome == "below_ground":
+            assert c["lowest_y_m"][-1] == pytest.approx(0.20, abs=1e-9)
+        else:
+            assert c["pole_angle_rad"][-1] == pytest.approx(math.pi / 2 + PAST_VERTICAL_MARGIN,
+                                                            abs=1e-9)
+    t = [r.release_time for r in runs]
+    assert max(t) - min(t) < 1e-6
+    assert len({r.reason for r in runs}) == 1
+
+
+# ------------------------------------------------------------------ work and summary (issue 9)
+@pytest.mark.parametrize("case", ["large wrist torque", "stiff pole B = 9000", "zero torques",
+                                  "pole lost at take-off"])
+def test_net_work_never_exceeds_positive_work(model, case):
+    """Issue 9: a failed vault reported more net than positive wrist work (net 55371 J,
+    positive 55173 J for the large wrist torque at 500 Hz): the last row lay beyond the
+    failure, where the tension-branch continuation gives another wrist rate, and the positive
+    work was a trapezoid of max(P, 0) on the output grid while the net work is exact. Now the
+    last row is at the event and the positive work is W + int max(-P, 0) dt, a quadrature of
+    the integrator: W_net <= W_pos on every row of every joint, at any output rate."""
+    sim = Simulator(model, rtol=1e-10, atol=1e-10)
+    pole, prof = POLE, PROFILE
+    if case == "large wrist torque":
+        prof = PiecewiseLinear([0, 0.2], [[0, 0], [1500, 0]])
+    elif case == "stiff pole B = 9000":
+        pole = PoleProperties(9000.0, 4.57)
+    elif case == "zero torques":
+        prof = None
+    else:
+        prof = PiecewiseLinear([0.0], [[3000.0, 0.0]])
+    for rate in (100.0, 500.0):
+        r = sim.run(pole, X0, prof, SimOptions(output_rate=rate))
+        assert r.outcome != "valid"
+        c, s = r.columns, r.summary
+        for j in (1, 2):
+            net, pos = c[f"W{j}_J"], c[f"W{j}_pos_J"]
+            assert np.all(np.isfinite(net)) and np.all(np.isfinite(pos))
+            assert np.all(net <= pos + 1e-9 * (1.0 + np.abs(pos))), (case, j)
+            assert s[f"W{j}_net_J"] <= s[f"W{j}_pos_J"] + 1e-9 * (1.0 + abs(s[f"W{j}_pos_J"]))
+        assert np.all(np.isfinite(c["W1_J"]))
+
+
+def test_positive_work_is_the_integral_of_the_positive_power(ref):
+    """W_pos (an integrator quadrature) is the integral of max(P, 0): the trapezoid on a
+    20 kHz grid agrees within 0.05 J (measured 0.031 J wrist, 0.002 J shoulder; the wrist
+    rate jumps at the torque knots, so the trapezoid converges only at first order). At the
+    500 Hz output rate the trapezoid, the former method, was 1.2 J off at the wrist."""
+    fine = Simulator(VaultModel(REIJNE2016_SEGMENTS)).run(POLE, X0, PROFILE,
+                                                         SimOptions(output_rate=20000.0))
+    c = fine.columns
+    for j in (1, 2):
+        Pp = np.maximum(c[f"P{j}_W"], 0.0)
+        trap = float(np.sum(0.5 * (Pp[1:] + Pp[:-1]) * np.diff(c["time_s"])))
+        assert c[f"W{j}_pos_J"][-1] == pytest.approx(trap, abs=0.05)
+        assert ref.summary[f"W{j}_pos_J"] == pytest.approx(fine.summary[f"W{j}_pos_J"],
+                                                           abs=1e-6)
+
+
+def test_decathlon_points_only_for_a_valid_vault(sim, ref):
+    """Issue 9: no points for a thrown-back vault (it scored 1166) or a peak outside the bar
+    zone (1192): None, and the reason in decathlon_points_reason (null / text in JSON)."""
+    assert ref.summary["decathlon_points"] == decathlon_points(ref.summary["peak_height_m"])
+    assert ref.summary["decathlon_points_reason"] is None
+    back = sim.run(POLE, X0, None, SimOptions())
+    outside = sim.run(POLE, X0, PROFILE, SimOptions(), bar_zone=(0.5, 1.0))
+    assert (back.outcome, outside.outcome) == ("thrown_back", "peak_outside_bar_zone")
+    for r in (back, outside):
+        s = r.summary
+        assert r.released and math.isfinite(s["peak_height_m"])
+        assert s["decathlon_points"] is None
+        assert r.outcome in s["decathlon_points_reason"]
+    lost = sim.run(POLE, X0, PiecewiseLinear([0, 0.2], [[0, 0], [1500, 0]]), SimOptions())
+    assert lost.summary["decathlon_points"] is None and "Rn" in \
+        lost.summary["decathlon_points_reason"]
+    # a later reclassification (optimise: released at T short of the straight pole) too
+    r = sim.run(POLE, X0, PROFILE, SimOptions())
+    r.set_outcome("no_release", "short of the release chord")
+    assert r.summary["outcome"] == "no_release" and r.summary["decathlon_points"] is None
+
+
+def test_takeoff_energy_is_measured_above_ground(ref):
+    """Issue 9: energy_takeoff_J is the take-off energy above ground (3831.0 J for the
+    reference take-off: 3968.3 J from the origin less m g 0.20 m), the reference of the work
+    limit and the efficiency; the trajectory and the energy balance keep the origin."""
+    s, c = ref.summary, ref.columns
+    assert s["energy_takeoff_J"] == pytest.approx(3831.0, abs=0.05)
+    assert c["E_total_J"][0] - s["energy_takeoff_J"] == pytest.approx(70 * 9.81 * 0.20)
+    W = s["W1_net_J"] + s["W2_net_J"]
+    assert s["efficiency_ratio"] == pytest.approx(
+        70 * 9.81 * s["peak_height_m"] / (s["energy_takeoff_J"] + W))
+    assert s["energy_balance_max_abs_J"] < 1e-4

@@ -1,15 +1,25 @@
 """Forward simulation of a vault: take-off state + torque profile -> trajectory, release, flight.
 
 Method: the index-1 DAE of vault.py (pole unknowns as algebraic states) integrated by SUNDIALS
-IDAS through CasADi (variable order BDF, error control on states and quadratures), chunk by chunk
+IDAS through CasADi (variable order BDF, error control on the states; the quadratures are
+integrated on the same steps, ``quad_err_con`` off: measured the same to ~3e-6), chunk by chunk
 between torque knots so that the piecewise-linear torque is smooth inside each call. The work of
 the joints is integrated as quadratures (W_j = int P_j dt, P1 = M1 dbeta/dt, P2 = M2 dtheta/dt),
 which makes the energy balance (kinetic + potential + strain - W1 - W2 = const) an independent
 check of the whole model. A fixed-step RK4 (the thesis's scheme, 4.6) with a warm-started Newton
 pole solve at every stage is available for comparison.
 
-Release: when the chord reaches ``release_chord_ratio`` * L (located to 1e-9 s by secant
-iterations), or at ``release_time``. Failed vaults are results, classified in ``outcome``.
+The positive work of joint j is W_j + int max(-P_j, 0) dt, the negative part a quadrature too:
+exact, never below the net work, independent of the output rate.
+
+Events (docs/model.md, "Events, independent of the output rate"): the release, when the chord
+reaches ``release_chord_ratio`` * L, or at ``release_time``; failures (the pole in tension, a
+body point below ground, the pole past vertical, a lost pole solution). In the first output
+sample interval where any has happened, each is located inside it (the release by the cubic
+Hermite interpolant of the chord, failures by the Illinois method on their event functions with
+the integrator) and the earliest wins; the outcome and its time do not depend on the output
+rate. Failed vaults are results, classified in ``outcome``; decathlon points only for a valid
+one (``SimResult.set_outcome``).
 
 ``Simulator(compiled=True)``: the same IDAS with its functions compiled to machine code
 (compiled.py, cached on disk), the same vault to ~1e-10 m in about 35 % less time.
@@ -32,6 +42,14 @@ from vaultopt.solve import compiled as compiled_mod
 
 #: rad past vertical that the pole chord may rotate before release counts as a failure
 PAST_VERTICAL_MARGIN = 0.35
+
+#: events of the pole-support phase, in the order that breaks a tie in time: the pole solution
+#: lost (non-finite values), the pole in tension (Rn < 0), a body point below ground, the pole
+#: past vertical, the release chord reached
+EVENT_KINDS = ("lost", "tension", "ground", "past_vertical", "release")
+#: the outcome of each failure event
+EVENT_OUTCOMES = {"lost": "no_pole_solution", "tension": "no_pole_solution",
+                  "ground": "below_ground", "past_vertical": "pole_past_vertical"}
 
 #: outcomes of a simulated vault; only "valid" is a successful vault in the sense of thesis 6.1
 OUTCOMES = {
@@ -61,6 +79,20 @@ class SimResult:
     def t(self):
         return self.columns["time_s"]
 
+    def set_outcome(self, outcome: str, reason: str) -> None:
+        """Classify the vault (``OUTCOMES``): the outcome, its reason and, in the summary, the
+        outcome keys and the decathlon points, which only a valid vault scores (None otherwise,
+        with the reason in ``decathlon_points_reason``)."""
+        self.outcome, self.reason = outcome, reason
+        s = self.summary
+        s["outcome"], s["outcome_reason"] = outcome, reason
+        if outcome == "valid":
+            s["decathlon_points"] = decathlon_points(s["peak_height_m"])
+            s["decathlon_points_reason"] = None
+        else:
+            s["decathlon_points"] = None
+            s["decathlon_points_reason"] = f"not a valid vault ({outcome}): {reason}"
+
 
 def as_profile(torques, n_joints):
     """The torques as a TorqueProfile (None: no torque at any joint)."""
@@ -71,6 +103,12 @@ class Simulator:
     """Builds the integrators for one athlete once; ``run`` simulates a vault."""
 
     CHUNK = 0.25  # s, longest integrator call (restarts cost ~1 ms each)
+    #: s, width of the bracket to which a failure event is located inside a sample interval
+    EVENT_TOL = 1e-10
+    #: Hz, the least rate at which the events are looked for (below it, at this rate with the
+    #: output samples a subset): an event that begins and ends within 1 / EVENT_RATE can pass
+    #: unseen, and only at output rates below this is that independent of the output rate
+    EVENT_RATE = 500.0
     #: output counts of compiled integrators: a call's count is rounded up to one of these, so
     #: that a handful of integrators (compiled once, cached on disk) serve every chunk
     COMPILED_SIZES = (1, 4, 8, 12, 16, 24, 32, 48, 64, 96, 128)
@@ -92,12 +130,19 @@ class Simulator:
         h, ua, sl, par = p[1], p[2:2 + nu], p[2 + nu:2 + 2 * nu], p[2 + 2 * nu:]
         u = ua + sl * (h * tau)
         xdot, r = m.dae_f(x, z, u, par)
-        quad = m.quad_f(x, z, u, sl, par)
+        # quadratures: the model's (beta dM1/dt for W1 by parts, M_j dtheta_j/dt for j >= 2)
+        # and the negative part of every joint power, max(-P_j, 0), so that the positive work
+        # W_j+ = W_j + int max(-P_j, 0) dt is exact and never below the net work W_j
+        s = m.sym
+        neg = ca.fmax(-ca.vertcat(*m.expr["powers"]), 0.0)
+        self._quad_f = ca.Function("vault_quads", [s.x, s.z, s.u, s.ud, s.par],
+                                   [ca.vertcat(m.quad_f(s.x, s.z, s.u, s.ud, s.par), neg)])
+        quad = self._quad_f(x, z, u, sl, par)
         self._dae = {"x": x, "z": z, "p": p, "t": tau, "ode": h * xdot, "alg": r,
                      "quad": h * quad}
         self._integrators = {}
         self._maps = {}
-        self.nquad = nu
+        self.nquad = 2 * nu
 
     def _map(self, f, n):
         """f.map(n), cached (building a map costs about as much as evaluating it)."""
@@ -227,6 +272,7 @@ class Simulator:
         ie = {n: i for i, n in enumerate(m.event_names)}
         queue = list(self._chunks(prof, t_end, self.CHUNK))
         target = L * opt.release_chord_ratio
+        e_last = np.asarray(m.events_f(x0, z, prof.value(0.0), par)).ravel()
         while queue:
             ta, tb = queue.pop(0)
             if opt.release_time is None:
@@ -242,7 +288,10 @@ class Simulator:
                         tb = t_cut
             h = tb - ta
             n_out = max(2, int(math.ceil(h * opt.output_rate)))
-            seg = self._integrate(x, z, ta, h, prof, par, n_out)
+            # events are looked for at least at EVENT_RATE, whatever the output rate: below it,
+            # every k-th point of the call is an output sample
+            k = max(1, int(math.ceil(math.ceil(h * self.EVENT_RATE) / n_out)))
+            seg = self._integrate(x, z, ta, h, prof, par, n_out * k)
             if seg is None:
                 if h > 2e-4:  # split and retry: an event may lie before the failure
                     queue[:0] = [(ta, ta + h / 4), (ta + h / 4, tb)]
@@ -251,30 +300,39 @@ class Simulator:
                 break
             tg, X, Z, Qd = seg
             Qd = Qd + qacc[:, None]
+            out = (np.arange(tg.size) % k == k - 1 if tg.size == n_out * k
+                   else np.ones(tg.size, bool))   # (compiled: the call's own count, all kept)
             u = prof.value(tg).T
             E = np.asarray(self._map(m.events_f, tg.size)(X, Z, u,
                                                            np.tile(par[:, None], tg.size)))
-            ev = self._events(E, ie, opt)
-            if ev is not None:
-                i, kind, msg = ev
+            _, hit = self._event_values(E, ie, opt)
+            flagged = np.flatnonzero(np.any([hit[k] for k in EVENT_KINDS], axis=0))
+            if flagged.size:
+                i = int(flagged[0])
+                # the sample interval (t_lo, tg[i]] holds the first event: locate each flagged
+                # event's time in it and take the earliest (independent of the output rate)
+                lo = ((ta, x, z, qacc, e_last) if i == 0 else
+                      (tg[i - 1], X[:, i - 1], Z[:, i - 1], Qd[:, i - 1], E[:, i - 1]))
+                hi = (tg[i], X[:, i], Z[:, i], Qd[:, i], E[:, i])
+                kind, te, st = self._first_event([k for k in EVENT_KINDS if hit[k][i]], lo, hi,
+                                                 prof, par, opt, ie, target)
                 if kind == "release":
-                    xa, za = (x, z) if i == 0 else (X[:, i - 1], Z[:, i - 1])
-                    t_lo = ta if i == 0 else tg[i - 1]
-                    tr = self._locate_release(xa, za, X[:, i], Z[:, i], t_lo, tg[i], prof, par,
-                                              target)
-                    seg1 = self._integrate(x, z, ta, tr - ta, prof, par, 1)
-                    ts += list(tg[:i]) + [tr]
-                    xs += list(X[:, :i].T) + [seg1[1][:, 0]]
-                    zs += list(Z[:, :i].T) + [seg1[2][:, 0]]
-                    qs += list(Qd[:, :i].T) + [seg1[3][:, 0] + qacc]
+                    # the released state by one call from the chunk start (as every sample)
+                    seg1 = self._integrate(x, z, ta, te - ta, prof, par, 1)
+                    st = (seg1[1][:, 0], seg1[2][:, 0], seg1[3][:, 0] + qacc)
                     released, outcome = True, "released"
                 else:
-                    ts += list(tg[:i + 1]); xs += list(X[:, :i + 1].T)
-                    zs += list(Z[:, :i + 1].T); qs += list(Qd[:, :i + 1].T)
-                    outcome, reason = kind, f"{msg} at t = {tg[i]:.3f} s"
+                    outcome = EVENT_OUTCOMES[kind]
+                    reason = f"{_event_message(kind, st[3], ie)} at t = {te:.3f} s"
+                keep = np.flatnonzero(out[:i])
+                ts += list(tg[keep]) + [te]
+                xs += list(X[:, keep].T) + [st[0]]
+                zs += list(Z[:, keep].T) + [st[1]]
+                qs += list(Qd[:, keep].T) + [st[2]]
                 break
-            ts += list(tg); xs += list(X.T); zs += list(Z.T); qs += list(Qd.T)
-            x, z, qacc = X[:, -1], Z[:, -1], Qd[:, -1]
+            ts += list(tg[out]); xs += list(X[:, out].T); zs += list(Z[:, out].T)
+            qs += list(Qd[:, out].T)
+            x, z, qacc, e_last = X[:, -1], Z[:, -1], Qd[:, -1], E[:, -1]
         if outcome is None:
             if opt.release_time is not None:
                 released, outcome = True, "released"
@@ -339,34 +397,124 @@ class Simulator:
                 lo = mid
         return ta + h * hi
 
-    def _events(self, E, ie, opt):
-        """First failure or release among the columns of E (events_f): (index, kind, msg)."""
+    def _event_values(self, E, ie, opt):
+        """Event functions of the columns of E (``events_f``), by kind (``EVENT_KINDS``), and
+        where each event has happened. Every function is continuous in time and crosses zero
+        at its event: release chord_ratio - release_chord_ratio (happened at >= 0; never with
+        a given ``release_time``), tension -Rn (> 0, or the elastica's xh <= 0), ground
+        GROUND_Y - lowest point (> 0), past vertical pole angle - (pi/2 + margin) (> 0); "lost":
+        a non-finite value (no function: located by bisection)."""
         with np.errstate(invalid="ignore"):
-            bad = ~np.all(np.isfinite(E), axis=0)
-            tension = (E[ie["Rn_N"]] < 0.0) | (E[ie["pole_xh_nondim"]] <= 0.0)
-            ground = E[ie["lowest_y_m"]] < GROUND_Y
-            past = E[ie["pole_angle_rad"]] > math.pi / 2 + PAST_VERTICAL_MARGIN
-            rel = (E[ie["chord_ratio"]] >= opt.release_chord_ratio if opt.release_time is None
-                   else np.zeros(E.shape[1], bool))
-        hit = np.flatnonzero(bad | tension | ground | past | rel)
-        if hit.size == 0:
+            lost = ~np.all(np.isfinite(E), axis=0)
+            g = {"lost": np.where(lost, 1.0, -1.0),
+                 "tension": -E[ie["Rn_N"]],
+                 "ground": GROUND_Y - E[ie["lowest_y_m"]],
+                 "past_vertical": E[ie["pole_angle_rad"]] - (math.pi / 2 + PAST_VERTICAL_MARGIN),
+                 "release": (E[ie["chord_ratio"]] - opt.release_chord_ratio
+                             if opt.release_time is None else np.full(E.shape[1], -np.inf))}
+            hit = {"lost": lost,
+                   "tension": (g["tension"] > 0.0) | (E[ie["pole_xh_nondim"]] <= 0.0),
+                   "ground": g["ground"] > 0.0,
+                   "past_vertical": g["past_vertical"] > 0.0,
+                   "release": g["release"] >= 0.0}
+        return g, hit
+
+    def _events(self, E, ie, opt):
+        """The first event among the columns of E, classified in the fixed order of
+        ``EVENT_KINDS`` (RK4, whose steps are its samples): (index, kind, msg) or None."""
+        _, hit = self._event_values(E, ie, opt)
+        flagged = np.flatnonzero(np.any([hit[k] for k in EVENT_KINDS], axis=0))
+        if flagged.size == 0:
             return None
-        i = int(hit[0])
-        e = E[:, i]
-        if bad[i]:
-            return i, "no_pole_solution", "the pole solution was lost (non-finite forces)"
-        if tension[i]:
-            return i, "no_pole_solution", (f"no compressive pole solution (Rn = "
-                                           f"{e[ie['Rn_N']]:.0f} N): the pole would pull "
-                                           "on the box")
-        if ground[i]:
-            return i, "below_ground", (f"the athlete went below ground (lowest point "
-                                       f"y = {e[ie['lowest_y_m']]:.3f} m)")
-        if past[i]:
-            return i, "pole_past_vertical", (
-                f"the pole rotated {math.degrees(e[ie['pole_angle_rad']] - math.pi / 2):.0f}"
-                " deg past vertical before it straightened")
-        return i, "release", ""
+        i = int(flagged[0])
+        kind = next(k for k in EVENT_KINDS if hit[k][i])
+        if kind == "release":
+            return i, "release", ""
+        return i, EVENT_OUTCOMES[kind], _event_message(kind, E[:, i], ie)
+
+    def _first_event(self, kinds, lo, hi, prof, par, opt, ie, target):
+        """The earliest of the events ``kinds`` that have happened by the sample ``hi`` but not
+        at the sample ``lo`` ((t, x, z, q, events) each): (kind, time, (x, z, q, events)).
+
+        Each event's time is located separately: the release chord by the cubic Hermite
+        interpolant of the chord between the two samples (``_locate_release``), every other
+        event by the Illinois method on its event function, each value by one integrator call
+        from ``lo`` (``EVENT_TOL``). A lost pole solution (non-finite values) is located first,
+        by bisection; the events that have happened at the last finite state are then located
+        before it."""
+        t_lo, x_lo, z_lo, q_lo, _ = lo
+
+        def at(t):
+            """(x, z, q, events) at t from the sample lo, or None if the integrator fails."""
+            seg = self._integrate(x_lo, z_lo, t_lo, t - t_lo, prof, par, 1)
+            if seg is None:
+                return None
+            xc, zc, qc = seg[1][:, 0], seg[2][:, 0], seg[3][:, 0] + q_lo
+            return xc, zc, qc, np.asarray(self.model.events_f(xc, zc, prof.value(t),
+                                                               par)).ravel()
+
+        if "lost" in kinds:
+            t_a, s_a, t_b, s_b = self._root("lost", lo, hi, at, opt, ie)
+            _, hit = self._event_values(s_a[3][:, None], ie, opt)
+            kinds = [k for k in EVENT_KINDS if k != "lost" and hit[k][0]]
+            if not kinds:      # the last finite state ends the trajectory
+                return "lost", t_b, s_a
+            hi = (t_a,) + tuple(s_a)
+        found = []
+        for k in kinds:
+            if k == "release":
+                tr = self._locate_release(lo[1], lo[2], hi[1], hi[2], lo[0], hi[0], prof, par,
+                                          target)
+                found.append((tr, EVENT_KINDS.index(k), k, None))
+            else:
+                _, _, t_b, s_b = self._root(k, lo, hi, at, opt, ie)
+                found.append((t_b, EVENT_KINDS.index(k), k, s_b))
+        te, _, kind, st = min(found, key=lambda f: f[:2])
+        return kind, te, st
+
+    def _root(self, kind, lo, hi, at, opt, ie):
+        """Bracket [t_a, t_b] of width <= EVENT_TOL round the zero of ``kind``'s event function
+        between the samples lo (not happened) and hi (happened): (t_a, state_a, t_b, state_b),
+        state = (x, z, q, events). Illinois (regula falsi with halving of a retained end's
+        value; Dowell & Jarratt 1971), bisection where a value is not finite or the
+        integrator fails (a failure counts as "happened")."""
+        def value(ev):
+            g, hit = self._event_values(ev[:, None], ie, opt)
+            return float(g[kind][0]), bool(hit[kind][0])
+
+        t_a, s_a = lo[0], tuple(lo[1:])
+        t_b, s_b = hi[0], tuple(hi[1:])
+        f_a, f_b = value(s_a[3])[0], value(s_b[3])[0]
+        side = 0
+        for it in range(100):
+            w = t_b - t_a
+            if w <= self.EVENT_TOL:
+                break
+            if kind != "lost" and np.isfinite(f_a) and np.isfinite(f_b) and f_b > f_a \
+                    and it % 8 != 7:
+                c = t_b - f_b * w / (f_b - f_a)
+                c = min(max(c, t_a + 1e-3 * w), t_b - 1e-3 * w)
+            else:
+                c = t_a + 0.5 * w
+            s_c = at(c)
+            if s_c is None:
+                f_c, happened = math.nan, True
+            else:
+                f_c, happened = value(s_c[3])
+                happened = happened or not np.isfinite(f_c)
+            if happened:
+                t_b, f_b, s_b = c, f_c, s_c
+                if side == 1:
+                    f_a *= 0.5
+                side = 1
+            else:
+                t_a, f_a, s_a = c, f_c, s_c
+                if side == -1:
+                    f_b *= 0.5
+                side = -1
+        if s_b is None or not np.all(np.isfinite(s_b[3])):
+            s_b = s_a       # the trajectory ends at the last finite state
+        return t_a, s_a, t_b, s_b
 
     # ---------------------------------------------------------------------------------------
     def _run_rk4(self, polesolver, pole, x0, z0, prof, par, opt, bar):
@@ -382,7 +530,7 @@ class Simulator:
             if not s.ok:
                 raise _PoleLost(s.message)
             xd = np.asarray(f(x, s.z, u, par)[0]).ravel()
-            w = np.asarray(m.quad_f(x, s.z, u, prof.slope(t), par)).ravel()
+            w = np.asarray(self._quad_f(x, s.z, u, prof.slope(t), par)).ravel()
             return xd, s.z, w
 
         def step(t, x, z, W, hh):
@@ -472,12 +620,11 @@ class Simulator:
         # W1 = int M1 dbeta = [M1 beta] - int beta dM1 (by parts; exact with the quadrature)
         M1, beta = cols["M1_Nm"], cols["beta_rad"]
         cols["W1_J"] = M1 * beta - M1[0] * beta[0] - W[0]
+        cols["W1_J"][0] = 0.0   # by definition (also where beta(0) is not finite)
         for j in range(1, m.nu):
             cols[f"W{j + 1}_J"] = W[j]
-        for j in range(m.nu):  # positive work: trapezoid of max(P, 0) on the output grid
-            Pp = np.maximum(cols[f"P{j + 1}_W"], 0.0)
-            cols[f"W{j + 1}_pos_J"] = np.concatenate(
-                [[0.0], np.cumsum(0.5 * (Pp[1:] + Pp[:-1]) * np.diff(t))])
+        for j in range(m.nu):  # positive work: net work + the quadrature of max(-P, 0)
+            cols[f"W{j + 1}_pos_J"] = cols[f"W{j + 1}_J"] + W[m.nu + j]
         return cols
 
     def _finish(self, cols, outcome, reason, t_rel, released, pole, opt, bar):
@@ -494,17 +641,38 @@ class Simulator:
                           f"[{bar[0]:.2f}, {bar[1]:.2f}] m")
             else:
                 outcome, reason = "valid", OUTCOMES["valid"]
-        summ["outcome"], summ["outcome_reason"] = outcome, reason
-        return SimResult(columns=cols, outcome=outcome, reason=reason, release_time=t_rel,
-                         released=released, summary=summ)
+        res = SimResult(columns=cols, outcome=outcome, reason=reason, release_time=t_rel,
+                        released=released, summary=summ)
+        res.set_outcome(outcome, reason)
+        return res
 
 
 class _PoleLost(Exception):
     pass
 
 
+def _event_message(kind, e, ie):
+    """The reason of a failure event ``kind`` (EVENT_KINDS), from the event values e there."""
+    if kind == "lost":
+        return "the pole solution was lost (non-finite forces)"
+    if kind == "tension":
+        rn = e[ie["Rn_N"]]
+        how = f"Rn = {rn:.0f} N" if rn < -0.5 else "Rn falls to 0 N"
+        return f"no compressive pole solution ({how}): the pole would pull on the box"
+    if kind == "ground":
+        return (f"the athlete went below ground (lowest point y = {e[ie['lowest_y_m']]:.3f} m)")
+    return (f"the pole rotated {math.degrees(e[ie['pole_angle_rad']] - math.pi / 2):.0f} deg "
+            "past vertical before it straightened")
+
+
 def summarise(cols, model, pole, released, bar_zone=BAR_ZONE):
-    """Summary numbers of a trajectory: flight, works, powers, extreme pole loads, energies."""
+    """Summary numbers of a trajectory: flight, works, powers, extreme pole loads, energies.
+
+    ``energy_takeoff_J`` is the take-off energy above ground (kinetic + potential above
+    y = GROUND_Y + pole strain), the reference of the work limit and of ``efficiency_ratio``;
+    the trajectory's ``E_total_J`` and the energy balance measure potential energy from the
+    origin (the pin, 0.20 m below ground). The decathlon points are set once the outcome is
+    known (``SimResult.set_outcome``)."""
     last = {k: float(v[-1]) for k, v in cols.items()}
     fl = flight(last["com_x_m"], last["com_y_m"], last["com_vx_mps"], last["com_vy_mps"],
                 last["y1_m"], last["vy1_mps"], bar_x=bar_zone)
@@ -513,22 +681,25 @@ def summarise(cols, model, pole, released, bar_zone=BAR_ZONE):
                   in_bar_zone=False, peak_height_arms_m=float("nan"))
     E0 = float(cols["E_total_J"][0])
     W = sum(float(cols[f"W{j + 1}_J"][-1]) for j in range(model.nu))
+    # the balance in the energies of the columns (potential energy from the origin)
     balance = cols["E_total_J"] - sum(cols[f"W{j + 1}_J"] for j in range(model.nu)) - E0
     M_total = model.chain.total_mass
-    # energy above ground for the efficiency ratio (thesis 3.2)
-    E_in = E0 - M_total * G * GROUND_Y + W
-    eff = (M_total * G * fl["peak_height_m"] / E_in) if released else float("nan")
+    # the take-off energy above ground, as the work limit and the efficiency (thesis 3.2) use
+    E0_ground = E0 - M_total * G * GROUND_Y
+    eff = (M_total * G * fl["peak_height_m"] / (E0_ground + W)) if released else float("nan")
     s = dict(peak_height_m=fl["peak_height_m"], peak_x_m=fl["peak_x_m"],
              peak_height_arms_m=fl.get("peak_height_arms_m", float("nan")),
              time_to_peak_s=fl["time_to_peak_s"], in_bar_zone=fl["in_bar_zone"],
              release_time_s=last["time_s"], released=released,
-             decathlon_points=decathlon_points(fl["peak_height_m"]) if released else 0,
+             decathlon_points=None,   # only for a valid vault: SimResult.set_outcome
+             decathlon_points_reason="the outcome is not classified yet",
              efficiency_ratio=eff,
              min_chord_ratio=float(np.min(cols["chord_ratio"])),
              max_Rn_N=float(np.max(cols["Rn_N"])), max_pole_force_N=float(np.max(cols["pole_force_N"])),
              max_bending_moment_Nm=float(np.max(cols["max_bending_Nm"])),
              max_E_pole_J=float(np.max(cols["E_pole_J"])),
-             energy_takeoff_J=E0, energy_balance_max_abs_J=float(np.max(np.abs(balance))),
+             energy_takeoff_J=E0_ground,
+             energy_balance_max_abs_J=float(np.max(np.abs(balance))),
              com_vx_release_mps=last["com_vx_mps"], com_vy_release_mps=last["com_vy_mps"],
              com_x_release_m=last["com_x_m"], com_y_release_m=last["com_y_m"],
              pole_angle_release_rad=last["pole_angle_rad"], chord_ratio_release=last["chord_ratio"],
