@@ -23,6 +23,7 @@ import numpy as np
 from vaultopt.results import store as res_io
 from vaultopt.reporting import figures as fg
 from vaultopt.reporting.runs import Run, joint_name
+from vaultopt.reporting.text import num
 
 # ============================================================================ the table
 @dataclass(frozen=True)
@@ -98,13 +99,7 @@ def format_value(v, fmt: str) -> str:
         return "yes" if v else "no"
     if fmt == "int":
         return str(int(v))
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return str(v)
-    if not math.isfinite(f):
-        return "—"
-    return format(f, fmt)
+    return num(v, fmt)
 
 
 def _diff_fmt(fmt: str) -> str:

@@ -30,6 +30,7 @@ from vaultopt.reporting import figures as fg
 from vaultopt.reporting import report as rp
 from vaultopt.reporting.phases import phase_events, phase_of
 from vaultopt.reporting.runs import Run
+from vaultopt.reporting.text import num
 
 DEFAULT_RATE = 100.0  #: Hz
 
@@ -113,8 +114,7 @@ def columns_csv(cols: dict, comments=()) -> str:
             if isinstance(v, str) or v is None:
                 row.append("" if v is None else v)
             else:
-                f = float(v)
-                row.append(f"{f:.{fmts[n]}f}" if math.isfinite(f) else "")
+                row.append(num(v, f".{fmts[n]}f", dash=""))
         w.writerow(row)
     return buf.getvalue()
 
@@ -147,7 +147,7 @@ def events_csv(run: Run, events=None) -> str:
             elif isinstance(v, str):
                 row.append(v)
             else:
-                row.append(f"{float(v):.{_decimals(n)}f}")
+                row.append(num(v, f".{_decimals(n)}f", dash=""))
         w.writerow(row)
     return buf.getvalue()
 

@@ -25,6 +25,7 @@ from vaultopt.model.torques import TorqueProfile
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
+from vaultopt.reporting.text import num
 from vaultopt.solve.workflows import simulate_problem
 
 COACH_JOINT = {1: "wrists (turning the pole top)", 2: "shoulders (angle between arms and body)"}
@@ -147,7 +148,7 @@ def robustness_csv(rob: dict | None) -> str:
     n = rob["nominal"]
 
     def f(v, d=3):
-        return "" if v is None else f"{v:.{d}f}"
+        return num(v, f".{d}f", dash="")
     w.writerow(["nominal", "re-simulated as given", f(n["peak_height_m"]), f(0.0),
                 f(n["release_time_s"]), n["outcome"]])
     for c in rob["cases"]:
@@ -276,13 +277,7 @@ def _png_data_uri(fig, dpi=110) -> str:
 
 
 def _fmt(v, spec, dash="—"):
-    if v is None:
-        return dash
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return html.escape(str(v))
-    return format(f, spec) if math.isfinite(f) else dash
+    return html.escape(num(v, spec, dash=dash))
 
 
 def _limits_items(run: Run) -> list[str]:

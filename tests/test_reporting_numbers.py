@@ -1,0 +1,87 @@
+"""Numbers that do not mislead (project issue 9): no negative zero in anything the reporting layer
+writes, decathlon points only for valid vaults, torque changes worded by size and direction,
+robustness cases that break a limit flagged, the pole and the take-off in the comparison, the
+pole's energy at take-off stated."""
+from __future__ import annotations
+
+import csv
+import io
+import re
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vaultopt.problem import TorqueProfile, load_problem
+from vaultopt.reporting import compare as cmp
+from vaultopt.reporting import export as ex
+from vaultopt.reporting import figures as fg
+from vaultopt.reporting import report as rp
+from vaultopt.reporting import runs as rn
+from vaultopt.reporting.phases import phase_events
+from vaultopt.reporting.text import num
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "problems" / "reijne2016.toml"
+ALT = TorqueProfile([0.0, 0.3, 0.6, 1.0], [[0, 0], [100, 200], [100, 300], [0, 100]])
+#: a stand-alone "-0", "-0.0", "-0.000", ... (not part of "-0.05", "2026-01-05" or "x-0")
+NEG_ZERO = re.compile(r"(?<![\w.])-0(?:\.0+)?(?![\d.])")
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return load_problem(SHIPPED)
+
+
+@pytest.fixture(scope="module")
+def alt(problem):
+    return rn.run_from_problem(problem, label="alt", torques=ALT)
+
+
+@pytest.fixture(scope="module")
+def hand(problem):
+    return rn.run_from_problem(problem, label="hand")
+
+
+def _tiny_negative(run, label="tiny"):
+    """The run with quantities that are negative but round to zero."""
+    tr = dict(run.trajectory)
+    n = len(tr["time_s"])
+    tr["M1_Nm"] = np.full(n, -1e-7)
+    tr["com_x_m"] = np.asarray(tr["com_x_m"], float) * 0.0 - 1e-7
+    s = dict(run.summary, com_vx_release_mps=-1e-6, E_pole_release_J=-1e-9, M1_peak_Nm=-1e-7,
+             peak_x_m=-1e-6)
+    return replace(run, label=label, trajectory=tr, summary=s)
+
+
+# ============================================================================ negative zero
+def test_num_never_writes_negative_zero():
+    assert num(-0.0004, ".3f") == "0.000"
+    assert num(-0.0, ".1f") == "0.0"
+    assert num(-0.2, "+.0f") == "+0"
+    assert num(-0.2, ".0f") == "0"
+    assert num(-0.6, ".0f") == "-1"
+    assert num(-0.05, ".2f") == "-0.05"
+    assert num(-1e-9, "+.1%") == "+0.0%"
+    assert num(None, ".2f") == "—" and num(float("nan"), ".2f", dash="") == ""
+
+
+def test_no_negative_zero_in_csv_and_tables(alt):
+    tiny = _tiny_negative(alt)
+    # a copy that differs by less than the rounding: its differences are -0.000...
+    same = replace(alt, label="same", summary={k: (v * (1 + 1e-12) if isinstance(v, float)
+                                                   else v) for k, v in alt.summary.items()})
+    texts = {"technique": ex.coach_csv(tiny, 100.0), "events": ex.events_csv(tiny)}
+    table = cmp.comparison_table([tiny, same])
+    texts.update(csv=cmp.table_csv(table), md=cmp.table_markdown(table),
+                 txt=cmp.table_text(table))
+    rob = {"nominal": dict(peak_height_m=6.0, outcome="valid", release_time_s=0.9),
+           "cases": [dict(case="x", description="x", peak_height_m=6.0, loss_m=-1e-9,
+                          release_time_s=0.9, outcome="valid")]}
+    texts["robustness"] = rp.robustness_csv(rob)
+    for name, text in texts.items():
+        assert not NEG_ZERO.search(text), (name, NEG_ZERO.findall(text)[:5])
+    # and the numbers are there
+    rows = list(csv.reader(io.StringIO(texts["technique"])))
+    assert rows[1][rows[0].index("M1_Nm")] == "0.0"

@@ -1,0 +1,87 @@
+"""Numbers and words of the reporting layer: one number formatter for every table, CSV, sentence
+and figure label (no "-0" / "-0.0": a value that rounds to zero is written without a minus), and
+the direction words of the joint torques.
+
+Sign conventions of the torques (docs/model.md, "Athlete" and "Pole"):
+
+* M1 > 0 is the moment of the wrists on the pole top in the sense of increasing φ (clockwise):
+  it bends the pole further; M1 < 0 works against the bend.
+* M2 > 0 acts on the body in the sense of increasing the shoulder angle θ (θ = 0 at take-off,
+  body in line with the arms; θ grows towards π as the body swings up and inverts):
+  it swings the body up; M2 < 0 holds the swing back.
+"""
+from __future__ import annotations
+
+import math
+import re
+
+DASH = "—"
+
+
+def num(v, spec: str = "g", dash: str = DASH) -> str:
+    """``format(v, spec)``, with ``dash`` for None, NaN or infinity, and never a negative zero:
+    a value that rounds to zero in ``spec`` is written "0" ("+0" when the spec asks for a
+    sign), e.g. ``num(-0.0004, ".3f") == "0.000"``, ``num(-0.2, "+.0f") == "+0"``."""
+    if v is None:
+        return dash
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, int):
+        return format(v, spec) if spec not in ("g", "") else str(v)
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return str(v)
+    if not math.isfinite(f):
+        return dash
+    s = format(f, spec)
+    if s.startswith("-") and _is_zero(s[1:]):
+        s = ("+" if "+" in spec else "") + s[1:]
+    return s
+
+
+def _is_zero(s: str) -> bool:
+    """Whether a formatted magnitude (digits, point, exponent, unit suffix like "%") is zero."""
+    m = re.match(r"^[0-9.]*", s)
+    digits = m.group(0) if m else ""
+    return bool(digits) and set(digits) <= {"0", "."}
+
+
+def no_negative_zero(text: str) -> str:
+    """Replace stand-alone "-0", "-0.0", "-0.00", ... in already formatted text by the same
+    without the minus (a safety net for text built elsewhere)."""
+    return re.sub(r"(?<![\w.])-(0(?:\.0+)?)(?![\d.])", r"\1", text)
+
+
+# ============================================================================ torque words
+#: direction words per joint (1-based) and sign: (short sense, coach verb phrase)
+_SENSE = {
+    1: {+1: "bending the pole further", -1: "against the bend"},
+    2: {+1: "swinging the body up (θ increasing)", -1: "holding the swing back (θ decreasing)"},
+}
+
+
+def torque_sense(j: int, sign: float) -> str:
+    """Direction words of torque ``M<j>`` with the sign of ``sign`` (docs/model.md): M1 > 0
+    "bending the pole further", M1 < 0 "against the bend"; M2 > 0 "swinging the body up
+    (θ increasing)", M2 < 0 "holding the swing back (θ decreasing)"; other joints "in the
+    sense of increasing / decreasing its angle"."""
+    s = 1 if sign > 0 else -1
+    if j in _SENSE:
+        return _SENSE[j][s]
+    return f"in the sense of {'increasing' if s > 0 else 'decreasing'} joint angle {j}"
+
+
+def dominant_sense(j: int, values) -> str:
+    """The sense of a torque over an interval from its samples: the sign of its mean when that
+    mean is at least half the mean size, else "changing sense"."""
+    vals = [float(x) for x in values]
+    if not vals:
+        return "no torque"
+    size = sum(abs(x) for x in vals) / len(vals)
+    mean = sum(vals) / len(vals)
+    if size < 1.0:
+        return "no torque"
+    if abs(mean) >= 0.5 * size:
+        return torque_sense(j, mean)
+    return "changing sense"
