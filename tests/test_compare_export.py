@@ -115,8 +115,9 @@ def test_table_holds_the_numbers_of_each_run(runs):
     ph = rows["peak CoM height above ground"]
     assert ph[2:] == [f"{alt.peak_height_m:.3f}", f"{hand.peak_height_m:.3f}",
                       f"{alt.peak_height_m - hand.peak_height_m:+.3f}"]
-    assert rows["decathlon points"][2:4] == [str(alt.decathlon_points),
-                                            str(hand.decathlon_points)]
+    # the hand result is thrown back: no decathlon points (not 0)
+    assert hand.decathlon_points is None
+    assert rows["decathlon points"][2:] == [str(alt.decathlon_points), "—", "—"]
     assert rows["peak in the bar zone"][2:4] == ["yes", "no"]
     for key in ("release time", "minimum chord / L", "largest pole bending moment",
                 "shoulder net work W2", "shoulder positive work", "shoulder peak power",

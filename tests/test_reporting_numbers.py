@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import re
 from dataclasses import replace
 from pathlib import Path
@@ -85,3 +86,53 @@ def test_no_negative_zero_in_csv_and_tables(alt):
     # and the numbers are there
     rows = list(csv.reader(io.StringIO(texts["technique"])))
     assert rows[1][rows[0].index("M1_Nm")] == "0.0"
+
+
+# ============================================================================ decathlon points
+@pytest.fixture(scope="module")
+def back(problem):
+    """No torques at all: the athlete is thrown back towards the runway (not a valid vault)."""
+    return rn.run_from_problem(problem, label="back", torques=TorqueProfile.zeros(2))
+
+
+def _cheap_figs(runs):
+    f = fg.torques_figure(runs)
+    return {"vault": f, "torques": f}
+
+
+def test_decathlon_points_only_for_valid_vaults(alt, back):
+    assert back.outcome == "thrown_back" and np.isfinite(back.peak_height_m)
+    assert back.decathlon_points is None
+    assert back.decathlon_points_reason.startswith("not a valid vault: at release the CoM")
+    assert alt.valid and alt.decathlon_points > 1000 and alt.decathlon_points_reason is None
+    # the summary of a newer simulate (None and a reason) and a peak outside the bar zone
+    new = replace(back, summary=dict(back.summary, decathlon_points=None,
+                                     decathlon_points_reason="not a valid vault"))
+    assert new.decathlon_points is None
+    outside = replace(alt, summary=dict(alt.summary, outcome="peak_outside_bar_zone",
+                                        in_bar_zone=False))
+    assert outside.decathlon_points is None
+    opt_old = replace(alt, kind="optimise",
+                      summary={k: v for k, v in alt.summary.items() if k != "outcome"}
+                      | {"in_bar_zone": False, "resimulated_peak_height_m": 6.0})
+    assert opt_old.outcome == "peak_outside_bar_zone" and opt_old.decathlon_points is None
+    # the table and the words show none, not a number
+    rows = {r[0]: r for r in cmp.comparison_table([alt, back])["rows"]}
+    assert rows["decathlon points"][2:] == [str(alt.decathlon_points), "—", "—"]
+    words = cmp.differences(alt, back)
+    assert not any(re.search(r"\d decathlon points", w) for w in words), words
+    assert any(w.startswith("back is not a valid vault") and "no decathlon points" in w
+               for w in words)
+
+
+def test_report_and_export_show_no_points_for_an_invalid_vault(alt, back):
+    html = rp.report_html(back, [alt], None, phase_events(back), _cheap_figs([back, alt]))
+    assert "Decathlon points<br><span class='big'>—</span>" in html
+    assert "none: not a valid vault: at release the CoM" in html
+    assert "decathlon points more" not in html and "decathlon points fewer" not in html
+    files = ex.export_files([back, alt], robustness=False, animation=False, vector=None,
+                            baseline=False)
+    meta = json.loads(files["export.json"])
+    b, a = meta["inputs"]
+    assert b["decathlon_points"] is None and b["decathlon_points_reason"].startswith("not a")
+    assert a["decathlon_points"] == alt.decathlon_points

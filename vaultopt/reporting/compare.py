@@ -244,11 +244,10 @@ def differences(a: Run, b: Run) -> list[str]:
                    f"{B} ({ha:.2f} m against {hb:.2f} m{pts})")
     elif math.isfinite(ha) != math.isfinite(hb):
         out.append(f"only {A if math.isfinite(ha) else B} releases the pole")
-    if a.outcome != b.outcome:
-        for r in (a, b):
-            if not r.valid:
-                why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
-                out.append(f"{r.label} is not a valid vault: {why}")
+    for r in (a, b):
+        if not r.valid:
+            why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
+            out.append(f"{r.label} is not a valid vault: {why} (no decathlon points)")
     xa, xb = a.peak_x_m, b.peak_x_m
     if xa is not None and xb is not None and abs(xa - xb) >= 0.01:
         dx = xa - xb

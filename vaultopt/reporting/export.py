@@ -208,9 +208,13 @@ def export_files(runs: list[Run], rate: float = DEFAULT_RATE, robustness: bool =
                     "technique_csv": f"{names[r.label]}_technique.csv",
                     "events_csv": f"{names[r.label]}_events.csv",
                     "peak_height_m": r.peak_height_m, "decathlon_points": r.decathlon_points,
+                    "decathlon_points_reason": r.decathlon_points_reason,
                     "events": per_run[r.label]} for r in runs],
         "compared_against": [{"label": o.label, "kind": o.kind, "source": o.source,
-                              "peak_height_m": o.peak_height_m} for o in others],
+                              "peak_height_m": o.peak_height_m, "outcome": o.outcome,
+                              "decathlon_points": o.decathlon_points,
+                              "decathlon_points_reason": o.decathlon_points_reason}
+                             for o in others],
         "robustness": rob, "notes": notes})
     return files
 

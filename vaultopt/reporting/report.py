@@ -193,9 +193,11 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
                if pa is not None and pb is not None else "")
         out.append(f"<b>{abs(dh) * 100:.0f} cm {'higher' if dh >= 0 else 'lower'}</b> than "
                    f"{html.escape(b.label)} ({ha:.2f} m against {hb:.2f} m{pts}).")
-    if not b.valid:
-        why = b.summary.get("outcome_reason") or b.outcome.replace("_", " ")
-        out.append(f"{html.escape(b.label)} is not a valid vault: {html.escape(why)}.")
+    for r in (a, b):
+        if not r.valid:
+            why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
+            out.append(f"{html.escape(r.label)} is not a valid vault: {html.escape(why)} "
+                       "(no decathlon points).")
     T = min(a.release_time_s, b.release_time_s)
     for j in range(1, min(a.n_joints, b.n_joints) + 1):
         key = f"M{j}_Nm"
@@ -389,7 +391,10 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                  f"<span class='small'>highest point of the centre of mass above the ground"
                  f"</span></div>"
                  f"<div>Decathlon points<br><span class='big'>{pts if pts is not None else '—'}"
-                 f"</span><br><span class='small'>IAAF table for {hv} m</span></div>"
+                 f"</span><br><span class='small'>"
+                 + (f"IAAF table for {hv} m" if pts is not None
+                    else e(f"none: {run.decathlon_points_reason}"))
+                 + "</span></div>"
                  f"<div>Verdict<br><span class='big {'ok' if valid else 'bad'}'>"
                  f"{'valid vault' if valid else e(out_txt)}</span><br>"
                  f"<span class='small'>peak at {_fmt(run.peak_x_m, '+.2f')} m (bar zone "

@@ -77,13 +77,29 @@ class Run:
 
     @property
     def decathlon_points(self):
+        """IAAF decathlon points of the peak height, or None when the vault is not valid
+        (thrown back, peak outside the bar zone, not released, ...): a height that is not a
+        clearance earns nothing, and 0 would read as a (poor) score. An optimiser's points
+        follow from its re-simulated height."""
+        if not self.valid:
+            return None
         v = self.get("decathlon_points")
         if v is not None and self.get("resimulated_peak_height_m") is None:
             return int(v)
         h = self.peak_height_m
         if not math.isfinite(h):
             return None if v is None else int(v)
-        return decathlon_points(h) if self.released else 0
+        return decathlon_points(h)
+
+    @property
+    def decathlon_points_reason(self) -> str | None:
+        """Why there are no decathlon points (None when there are)."""
+        if self.decathlon_points is not None:
+            return None
+        if not self.valid:
+            why = (self.summary.get("outcome_reason") or self.outcome.replace("_", " "))
+            return f"not a valid vault: {why}"
+        return self.summary.get("decathlon_points_reason") or "no peak height"
 
     @property
     def released(self) -> bool:
@@ -153,7 +169,8 @@ class Run:
             if base is None:
                 return None
             return base
-        if EA is None and base is not None and "axial_stiffness_N" not in p:
+        if (EA is None and base is not None
+                and not {"axial_stiffness_N", "axial_stiffness"} & set(p)):
             EA = base.axial_stiffness
         return PoleProperties(float(B), float(L), None if EA is None else float(EA))
 
