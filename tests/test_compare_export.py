@@ -139,7 +139,8 @@ def test_differences_are_stated_in_words(runs):
     assert any(f"alt releases {dt_ms} ms later" in s for s in words), words
     dh = round((alt.peak_height_m - hand.peak_height_m) * 100)
     assert any(f"alt peaks {dh} cm higher than hand" in s for s in words)
-    assert any("peak shoulder torque +300 N m at 0.60 s" in s for s in words)
+    assert ("peak shoulder torque 300 N m swinging the body up at 0.60 s (hand: none)"
+            in words), words
     assert any("hand is not a valid vault" in s for s in words)
     back = cmp.differences(hand, alt)
     assert any(f"hand releases {dt_ms} ms earlier" in s for s in back)

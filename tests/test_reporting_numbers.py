@@ -20,8 +20,8 @@ from vaultopt.reporting import export as ex
 from vaultopt.reporting import figures as fg
 from vaultopt.reporting import report as rp
 from vaultopt.reporting import runs as rn
-from vaultopt.reporting.phases import phase_events
-from vaultopt.reporting.text import num
+from vaultopt.reporting.phases import phase_events, phase_intervals
+from vaultopt.reporting.text import dominant_sense, num, torque_sense, torque_words
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "problems" / "reijne2016.toml"
@@ -136,3 +136,59 @@ def test_report_and_export_show_no_points_for_an_invalid_vault(alt, back):
     b, a = meta["inputs"]
     assert b["decathlon_points"] is None and b["decathlon_points_reason"].startswith("not a")
     assert a["decathlon_points"] == alt.decathlon_points
+
+
+# ============================================================================ torque words
+def _profile(m1, m2=(0, 200, 300, 100)):
+    return TorqueProfile([0.0, 0.3, 0.6, 1.0], [[m1, m] for m in m2])
+
+
+@pytest.fixture(scope="module")
+def wrist_pair(problem):
+    """Two vaults whose wrist torque works against the bend throughout: -100 N m ("soft")
+    and -250 N m ("hard"); the shoulder torques are the same."""
+    return (rn.run_from_problem(problem, label="soft", torques=_profile(-100.0)),
+            rn.run_from_problem(problem, label="hard", torques=_profile(-250.0)))
+
+
+def test_torque_words_follow_the_sign_conventions():
+    assert torque_sense(1, +1) == "bending the pole further"
+    assert torque_sense(1, -3) == "against the bend"
+    assert torque_sense(2, +1) == "swinging the body up"      # M2 > 0 increases theta
+    assert torque_sense(2, -1) == "holding the swing back"
+    assert torque_words(1, -469.4) == "469 N m against the bend"
+    assert torque_words(2, 0.2) == "no torque"
+    assert dominant_sense(1, [100, -100, 100, -100]) == "changing sense"
+    assert dominant_sense(2, [-300, -250, 20]) == "holding the swing back"
+
+
+def test_less_negative_torque_is_less_torque(wrist_pair, problem):
+    """A wrist torque of -100 N m against -250 N m is *less* torque (both against the bend), not
+    "more torque, +150 N m"."""
+    soft, hard = wrist_pair
+    words = rp.coach_changes(soft, hard, phase_intervals(soft))
+    wrist = next(w for w in words if w.startswith("<b>Wrists"))
+    assert "less torque in every phase" in wrist and "more torque" not in wrist
+    assert "100 against 250 N m on average (both against the bend)" in wrist
+    assert "peak 100 N m against the bend at 0.00 s (hard: 250 N m against the bend" in wrist
+    assert "+150" not in wrist and "+" not in wrist
+    diff = cmp.differences(soft, hard)
+    peak = next(w for w in diff if w.startswith("peak wrist torque"))
+    assert peak.startswith("peak wrist torque 150 N m smaller (100 N m against the bend")
+    assert any(w.startswith("wrist torque smaller from 0.00 s") and "both against the bend" in w
+               for w in diff), diff
+    assert not any("higher by" in w or "lower by" in w for w in diff)
+    # the other way round: more torque, same direction words
+    back = rp.coach_changes(hard, soft, phase_intervals(hard))
+    assert "more torque in every phase" in next(w for w in back if w.startswith("<b>Wrists"))
+
+
+def test_opposite_senses_are_said(problem, alt):
+    """A shoulder torque that holds the swing back against one that swings the body up."""
+    brake = rn.run_from_problem(problem, label="brake",
+                                torques=_profile(0.0, m2=(-150, -150, -150, -150)))
+    diff = cmp.differences(brake, alt)
+    assert any(w.startswith("shoulder torques in opposite senses from 0.08 s")
+               and "brake: holding the swing back, alt: swinging the body up" in w
+               for w in diff), diff
+    assert "no wrist torque (alt: peak 100 N m bending the pole further at 0.30 s)" in diff

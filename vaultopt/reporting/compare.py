@@ -23,7 +23,7 @@ import numpy as np
 from vaultopt.results import store as res_io
 from vaultopt.reporting import figures as fg
 from vaultopt.reporting.runs import Run, joint_name
-from vaultopt.reporting.text import num
+from vaultopt.reporting.text import num, senses, torque_sense, torque_words
 
 # ============================================================================ the table
 @dataclass(frozen=True)
@@ -186,48 +186,76 @@ def _ms(dt: float) -> str:
     return f"{abs(dt) * 1000:.0f} ms"
 
 
+def _longest_run(mask, key):
+    """(start, end) indices of the longest stretch where ``mask`` holds and ``key`` keeps its
+    value, or None."""
+    best, start = None, None
+    for i in range(len(mask) + 1):
+        if i < len(mask) and mask[i] and (start is None or key[i] == key[start]):
+            start = i if start is None else start
+            continue
+        if start is not None and (best is None or i - 1 - start > best[1] - best[0]):
+            best = (start, i - 1)
+        start = i if i < len(mask) and mask[i] else None
+    return best
+
+
 def _torque_sentences(a: Run, b: Run, j: int) -> list[str]:
+    """Torque M<j> of ``a`` against ``b``: sizes |M| compared ("larger", "smaller"), directions
+    stated separately in words (reporting.text.torque_sense: the sign conventions of
+    docs/model.md)."""
     key = f"M{j}_Nm"
     if not (a.has(key) and b.has(key)):
         return []
     nm = joint_name(j, a.segments)
+    A, B = a.label, b.label
     out = []
     ta, tb = a.t, b.t
     Ma, Mb = a.col(key), b.col(key)
     ia, ib = int(np.argmax(np.abs(Ma))), int(np.argmax(np.abs(Mb)))
     pa, pb = float(Ma[ia]), float(Mb[ib])
     if abs(pb) < 1.0 and abs(pa) >= 1.0:
-        out.append(f"peak {nm} torque {pa:+.0f} N m at {ta[ia]:.2f} s ({b.label}: none)")
-    elif abs(pa - pb) >= 1.0 or (abs(pa) >= 1.0 and abs(ta[ia] - tb[ib]) >= 0.005):
+        out.append(f"peak {nm} torque {torque_words(j, pa)} at {ta[ia]:.2f} s ({B}: none)")
+    elif abs(pa) < 1.0 and abs(pb) >= 1.0:
+        out.append(f"no {nm} torque ({B}: peak {torque_words(j, pb)} at {tb[ib]:.2f} s)")
+    elif (abs(abs(pa) - abs(pb)) >= 1.0 or (pa > 0) != (pb > 0)
+          or (abs(pa) >= 1.0 and abs(ta[ia] - tb[ib]) >= 0.005)):
         dt = float(ta[ia] - tb[ib])
         when = (f", {_ms(dt)} {'later' if dt > 0 else 'earlier'}" if abs(dt) >= 0.005
                 else ", at the same time")
-        out.append(f"peak {nm} torque {pa - pb:+.0f} N m at {ta[ia]:.2f} s "
-                   f"({pa:+.0f} N m against {pb:+.0f} N m at {tb[ib]:.2f} s{when})")
+        dsize = abs(pa) - abs(pb)
+        size = (f"{abs(dsize):.0f} N m {'larger' if dsize > 0 else 'smaller'}"
+                if abs(dsize) >= 0.5 else "as large")
+        out.append(f"peak {nm} torque {size} ({torque_words(j, pa)} at {ta[ia]:.2f} s against "
+                   f"{torque_words(j, pb)} at {tb[ib]:.2f} s{when})")
     t = _common_grid(a, b)
-    d = np.interp(t, ta, Ma) - np.interp(t, tb, Mb)
+    xa, xb = np.interp(t, ta, Ma), np.interp(t, tb, Mb)
+    d = xa - xb
     k = int(np.argmax(np.abs(d)))
-    if abs(d[k]) >= 1.0 and abs(d[k] - (pa - pb)) > 1.0:
-        out.append(f"largest {nm}-torque difference {d[k]:+.0f} N m at {t[k]:.2f} s")
-    # where the difference is large: the longest interval with |dM| > 25 % of its largest value
-    if abs(d[k]) >= 10.0:
-        big = np.abs(d) >= 0.25 * abs(d[k])
-        sgn = np.sign(d)
-        runs_, start = [], None
-        for i in range(t.size):
-            if big[i] and (start is None or sgn[i] == sgn[start]):
-                start = i if start is None else start
-            else:
-                if start is not None:
-                    runs_.append((start, i - 1))
-                start = i if big[i] else None
-        if start is not None:
-            runs_.append((start, t.size - 1))
-        s0, s1 = max(runs_, key=lambda r: r[1] - r[0])
-        if t[s1] - t[s0] >= 0.05:
-            mean = float(np.mean(d[s0:s1 + 1]))
-            out.append(f"{nm} torque {'higher' if mean > 0 else 'lower'} by {abs(mean):.0f} N m "
-                       f"on average from {t[s0]:.2f} s to {t[s1]:.2f} s")
+    at_peaks = abs(t[k] - ta[ia]) < 0.005 and abs(t[k] - tb[ib]) < 0.005
+    if abs(d[k]) >= 1.0 and not at_peaks:
+        out.append(f"largest {nm}-torque difference {abs(d[k]):.0f} N m at {t[k]:.2f} s "
+                   f"({torque_words(j, xa[k])} against {torque_words(j, xb[k])})")
+    # where the sizes differ most: the longest stretch with ||Ma| - |Mb|| > 25 % of its
+    # largest value, one sign
+    ds = np.abs(xa) - np.abs(xb)
+    kd = int(np.argmax(np.abs(ds)))
+    if abs(ds[kd]) >= 10.0:
+        r = _longest_run(np.abs(ds) >= 0.25 * abs(ds[kd]), np.sign(ds))
+        if r is not None and t[r[1]] - t[r[0]] >= 0.05:
+            s0, s1 = r
+            sa, sb = xa[s0:s1 + 1], xb[s0:s1 + 1]
+            ma, mb = float(np.mean(np.abs(sa))), float(np.mean(np.abs(sb)))
+            out.append(f"{nm} torque {'larger' if ma > mb else 'smaller'} from {t[s0]:.2f} s "
+                       f"to {t[s1]:.2f} s: {ma:.0f} N m against {mb:.0f} N m on average "
+                       f"({senses(j, sa, sb, B)})")
+    # where they act in opposite senses (both at least 50 N m) for 50 ms or more
+    opp = (np.sign(xa) != np.sign(xb)) & (np.abs(xa) >= 50.0) & (np.abs(xb) >= 50.0)
+    r = _longest_run(opp, np.sign(xa))
+    if r is not None and t[r[1]] - t[r[0]] >= 0.05:
+        s0, s1 = r
+        out.append(f"{nm} torques in opposite senses from {t[s0]:.2f} s to {t[s1]:.2f} s "
+                   f"({A}: {torque_sense(j, xa[s0])}, {B}: {torque_sense(j, xb[s0])})")
     return out
 
 

@@ -25,7 +25,7 @@ from vaultopt.model.torques import TorqueProfile
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
-from vaultopt.reporting.text import num
+from vaultopt.reporting.text import dominant_sense, num, senses, torque_words
 from vaultopt.solve.workflows import simulate_problem
 
 COACH_JOINT = {1: "wrists (turning the pole top)", 2: "shoulders (angle between arms and body)"}
@@ -181,6 +181,51 @@ def robustness_sentence(rob: dict | None) -> str:
 
 
 # ============================================================================ words
+def _torque_changes(a: Run, b: Run, j: int, intervals, T: float) -> list[str]:
+    """Torque M<j> of ``a`` against ``b`` phase by phase, for a coach: the size |M| compared
+    ("more torque" / "less torque", mean sizes in N m) and the direction in words
+    (reporting.text.torque_sense, from the sign conventions of docs/model.md)."""
+    key = f"M{j}_Nm"
+    lb = html.escape(b.label)
+    phases = []
+    for ph, t0, t1 in intervals:
+        t1c = min(t1, T)
+        if t1c - t0 < 0.02:
+            continue
+        t = np.linspace(t0, t1c, 200)
+        xa, xb = np.interp(t, a.t, a.col(key)), np.interp(t, b.t, b.col(key))
+        ma, mb = float(np.mean(np.abs(xa))), float(np.mean(np.abs(xb)))
+        same_sense = dominant_sense(j, xa) == dominant_sense(j, xb)
+        phases.append((ph, t0, t1c, ma, mb, senses(j, xa, xb, lb), same_sense))
+    shown = [p for p in phases if abs(p[3] - p[4]) >= 10.0 or not p[6]]
+
+    def size(ma, mb):
+        return "more" if ma - mb >= 10.0 else "less" if mb - ma >= 10.0 else "as much"
+
+    kinds = {size(p[3], p[4]) for p in shown}
+    if shown and len(shown) == len(phases) and len(kinds) == 1 and kinds != {"as much"}:
+        phrases = [f"{kinds.pop()} torque in every phase: "
+                   + ", ".join(f"{PHASE_WORDS[ph]} {ma:.0f} against {mb:.0f} N m on average "
+                               f"({sn})" for ph, _, _, ma, mb, sn, _ in shown)]
+    else:
+        phrases = [f"{size(ma, mb)} torque {PHASE_WORDS[ph]} ({t0:.2f}–{t1:.2f} s: {ma:.0f} "
+                   f"against {mb:.0f} N m on average, {sn})"
+                   for ph, t0, t1, ma, mb, sn, _ in shown]
+    Ma, Mb = a.col(key), b.col(key)
+    ia, ib = int(np.argmax(np.abs(Ma))), int(np.argmax(np.abs(Mb)))
+    peak = f"peak {torque_words(j, Ma[ia])} at {a.t[ia]:.2f} s"
+    if abs(Mb[ib]) >= 1.0:
+        peak += f" ({lb}: {torque_words(j, Mb[ib])} at {b.t[ib]:.2f} s)"
+    else:
+        peak += f" ({lb}: none)"
+    head = f"<b>{_coach_joint(j).capitalize()}</b>: "
+    if phrases:
+        return [head + "; ".join(phrases) + f"; {peak}."]
+    if abs(abs(Ma[ia]) - abs(Mb[ib])) >= 10 or (Ma[ia] > 0) != (Mb[ib] > 0):
+        return [head + f"{peak}."]
+    return []
+
+
 def coach_changes(a: Run, b: Run, intervals) -> list[str]:
     """What ``a`` does differently from ``b``, for a coach: height, effort per joint and phase,
     timing, pole bend. ``intervals``: (phase, start, end) of ``a``."""
@@ -200,35 +245,7 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
                        "(no decathlon points).")
     T = min(a.release_time_s, b.release_time_s)
     for j in range(1, min(a.n_joints, b.n_joints) + 1):
-        key = f"M{j}_Nm"
-        means = []
-        for ph, t0, t1 in intervals:
-            t1c = min(t1, T)
-            if t1c - t0 < 0.02:
-                continue
-            t = np.linspace(t0, t1c, 200)
-            d = np.interp(t, a.t, a.col(key)) - np.interp(t, b.t, b.col(key))
-            means.append((ph, t0, t1c, float(np.mean(d))))
-        big = [m for m in means if abs(m[3]) >= 10.0]
-        if big and len(big) == len(means) and len({m[3] > 0 for m in big}) == 1:
-            phrases = [f"{'more' if big[0][3] > 0 else 'less'} torque in every phase ("
-                       + ", ".join(f"{PHASE_WORDS[ph]} {m:+.0f} N m" for ph, _, _, m in big)
-                       + " on average)"]
-        else:
-            phrases = [f"{'more' if m > 0 else 'less'} torque {PHASE_WORDS[ph]} "
-                       f"({t0:.2f}–{t1:.2f} s, {m:+.0f} N m on average)" for ph, t0, t1, m in big]
-        Ma, Mb = a.col(key), b.col(key)
-        ia, ib = int(np.argmax(np.abs(Ma))), int(np.argmax(np.abs(Mb)))
-        peak = f"peak {Ma[ia]:+.0f} N m at {a.t[ia]:.2f} s"
-        if abs(Mb[ib]) >= 1.0:
-            peak += f" ({html.escape(b.label)}: {Mb[ib]:+.0f} N m at {b.t[ib]:.2f} s)"
-        else:
-            peak += f" ({html.escape(b.label)}: none)"
-        if phrases:
-            out.append(f"<b>{_coach_joint(j).capitalize()}</b>: " + "; ".join(phrases)
-                       + f"; {peak}.")
-        elif abs(Ma[ia] - Mb[ib]) >= 10:
-            out.append(f"<b>{_coach_joint(j).capitalize()}</b>: {peak}.")
+        out += _torque_changes(a, b, j, intervals, T)
     dt = a.release_time_s - b.release_time_s
     if abs(dt) >= 0.0005:
         out.append(f"Lets go of the pole <b>{abs(dt) * 1000:.0f} ms "
@@ -352,9 +369,10 @@ SIMPLIFICATIONS = [
     "The pole has no mass and bends as an ideal elastic rod; the hands hold it at one point.",
     "After release only the centre of mass is followed (free flight); the athlete's shape over "
     "the bar is not modelled.",
-    "The athlete's effort is two joint torques: wrists (turning the pole top; positive bends the "
-    "pole further) and shoulders (positive increases the shoulder angle θ between arms and "
-    "body).",
+    "The athlete's effort is two joint torques. Wrists on the pole top: \"bending the pole "
+    "further\" or \"against the bend\". Shoulders: \"swinging the body up\" (the angle θ "
+    "between arms and body growing from 0 at take-off towards 180° upside down) or \"holding the "
+    "swing back\". \"More torque\" means larger in size, whichever the direction.",
 ]
 
 

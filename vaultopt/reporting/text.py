@@ -57,15 +57,15 @@ def no_negative_zero(text: str) -> str:
 #: direction words per joint (1-based) and sign: (short sense, coach verb phrase)
 _SENSE = {
     1: {+1: "bending the pole further", -1: "against the bend"},
-    2: {+1: "swinging the body up (θ increasing)", -1: "holding the swing back (θ decreasing)"},
+    2: {+1: "swinging the body up", -1: "holding the swing back"},
 }
 
 
 def torque_sense(j: int, sign: float) -> str:
     """Direction words of torque ``M<j>`` with the sign of ``sign`` (docs/model.md): M1 > 0
-    "bending the pole further", M1 < 0 "against the bend"; M2 > 0 "swinging the body up
-    (θ increasing)", M2 < 0 "holding the swing back (θ decreasing)"; other joints "in the
-    sense of increasing / decreasing its angle"."""
+    "bending the pole further", M1 < 0 "against the bend"; M2 > 0 "swinging the body up"
+    (θ increasing), M2 < 0 "holding the swing back" (θ decreasing); other joints "in the
+    sense of increasing / decreasing joint angle <j>"."""
     s = 1 if sign > 0 else -1
     if j in _SENSE:
         return _SENSE[j][s]
@@ -85,3 +85,21 @@ def dominant_sense(j: int, values) -> str:
     if abs(mean) >= 0.5 * size:
         return torque_sense(j, mean)
     return "changing sense"
+
+
+def torque_words(j: int, value: float) -> str:
+    """A torque value as its size and direction, e.g. ``torque_words(1, -469.2) ==
+    "469 N m against the bend"``; "no torque" below 0.5 N m."""
+    v = float(value)
+    if abs(v) < 0.5:
+        return "no torque"
+    return f"{abs(v):.0f} N m {torque_sense(j, v)}"
+
+
+def senses(j: int, a_values, b_values, b_label: str) -> str:
+    """The senses of two torques over the same interval: "both <sense>" or
+    "<sense a>; <b_label>: <sense b>"."""
+    sa, sb = dominant_sense(j, a_values), dominant_sense(j, b_values)
+    if sa == sb:
+        return "no torque in either" if sa == "no torque" else f"both {sa}"
+    return f"{sa}; {b_label}: {sb}"
