@@ -192,3 +192,63 @@ def test_opposite_senses_are_said(problem, alt):
                and "brake: holding the swing back, alt: swinging the body up" in w
                for w in diff), diff
     assert "no wrist torque (alt: peak 100 N m bending the pole further at 0.30 s)" in diff
+
+
+# ============================================================================ robustness limits
+@pytest.fixture(scope="module")
+def tight(problem):
+    """The ALT vault under limits it keeps as planned, but not with all torques +5 %: shoulder
+    torque <= 310 N m (planned 300), positive work <= 55 % of the take-off energy (planned
+    54 %); the other limits wide."""
+    lim = replace(problem.limits, M_max=(500.0, 310.0), work_fraction_max=0.55,
+                  M_omega0=(200.0, 200.0), omega_max=40.0, theta_max=9.0, beta_min=-1.2,
+                  beta_max=1.2, release_phi_max=1.0)
+    prob = replace(problem, limits=lim)
+    run = rn.run_from_problem(prob, label="alt", torques=ALT)
+    return run, rp.robustness(run)
+
+
+def test_robustness_flags_the_limits_a_case_breaks(tight):
+    run, rob = tight
+    assert rob["nominal"]["outcome"] == "valid" and rob["nominal"]["limits_broken"] == []
+    cases = {c["case"]: c for c in rob["cases"]}
+    up = cases["all +5%"]
+    assert up["outcome"] == "valid" and up["loss_m"] < 0          # higher than the plan ...
+    assert up["limits_broken"][0] == "shoulder torque 315 N m > 310 N m"   # ... by breaking
+    assert re.fullmatch(r"positive work 5\d % > 55 % of the take-off energy",
+                        up["limits_broken"][1]), up["limits_broken"]
+    assert cases["all -5%"]["limits_broken"] == []
+    head, *body = list(csv.reader(io.StringIO(rp.robustness_csv(rob))))
+    assert head[-1] == "limits_broken"
+    rows = {r[0]: r for r in body}
+    assert rows["nominal"][-1] == "none" and rows["all -5%"][-1] == "none"
+    assert rows["all +5%"][-1].startswith("shoulder torque 315 N m > 310 N m; positive work")
+    words = rp.robustness_sentence(rob)
+    assert "only by breaking a limit of the problem" in words and "all torques +5 %" in words
+    assert "a height above the plan is not a better plan" in words
+    html = rp.report_html(run, [], rob, phase_events(run), _cheap_figs([run]))
+    assert re.search(r"breaks: shoulder torque 315 N m &gt; 310 N m; positive work 5\d % &gt; "
+                     r"55 % of the take-off energy", html)
+
+
+def test_limits_check_reads_every_kind_of_limit(tight, problem):
+    """The interim check (to be replaced by solve.limits_check): torque-velocity at take-off,
+    joint speeds, the work against the take-off energy above ground, the bar zone."""
+    run, _ = tight
+    cols = run.trajectory
+    check = rp._interim_limits_check
+    lim = replace(problem.limits, M_max=(500.0, 310.0), M_omega0=(20.0, 15.0))
+    broken = check(replace(problem, limits=lim), cols, ALT, peak_x=0.5)
+    text = "; ".join(broken)
+    assert "shoulder joint speed" in text and "where its torque-velocity limit is zero" in text
+    assert "arm rotation rate" in text and "rad/s > 10.0 rad/s" in text
+    assert "peak x = +0.50 m outside the bar zone -0.80 to 0.00 m" in text
+    # the work fraction: W+ over E_total(0) - m g 0.20 (not over E_total(0) from the box)
+    W = float(cols["W1_pos_J"][-1] + cols["W2_pos_J"][-1])
+    E_box = float(cols["E_total_J"][0])
+    E_ground = E_box - 70.0 * 9.81 * 0.20
+    f = W / E_ground
+    assert f > W / E_box
+    between = replace(problem.limits, work_fraction_max=(W / E_box + f) / 2 / 1.0)
+    assert any(s.startswith("positive work") for s in check(replace(problem, limits=between),
+                                                          cols, ALT))
