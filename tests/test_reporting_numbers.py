@@ -252,3 +252,42 @@ def test_limits_check_reads_every_kind_of_limit(tight, problem):
     between = replace(problem.limits, work_fraction_max=(W / E_box + f) / 2 / 1.0)
     assert any(s.startswith("positive work") for s in check(replace(problem, limits=between),
                                                           cols, ALT))
+
+
+# ============================================================================ pole and take-off
+def test_pole_and_takeoff_in_the_comparison(problem, alt):
+    from vaultopt.model.pole import PoleProperties
+    prob = replace(problem, pole=PoleProperties(2700.0, 4.45, None),
+                   takeoff=replace(problem.takeoff, vx=-9.0))
+    other = rn.run_from_problem(prob, label="other", torques=ALT)
+    table = cmp.comparison_table([other, alt])
+    rows = {r[0]: r for r in table["rows"]}
+    assert rows["pole stiffness"][1:] == ["N m²", "2700", "2522", "+178"]
+    assert rows["pole length"][1:] == ["m", "4.450", "4.570", "-0.120"]
+    assert rows["take-off speed"][1:] == ["m/s", f"{np.hypot(9.0, 1.2):.2f}", "8.78",
+                                          f"{np.hypot(9.0, 1.2) - np.hypot(8.7, 1.2):+.2f}"]
+    assert rows["take-off angle"][1:3] == ["deg", f"{np.degrees(np.arctan2(1.2, 9.0)):.1f}"]
+    text = cmp.table_text(table)
+    for name in ("pole stiffness (N m²)", "pole length (m)", "take-off speed (m/s)",
+                 "take-off angle (deg)"):
+        assert name in text
+    diff = cmp.differences(other, alt)
+    assert ("other's pole is 12.0 cm shorter and 7.1 % stiffer: 4.450 m long, stiffness "
+            "2700 N m² (alt: 4.570 m, 2522 N m²)") in diff
+    assert "other takes off at 9.08 m/s, 7.6° above the horizontal (alt: 8.78 m/s, 7.9°)" in diff
+    words = rp.coach_changes(other, alt, phase_intervals(other))
+    assert any(w.startswith("Uses <b>another pole</b>, 12.0 cm shorter and 7.1 % stiffer: "
+                            "4.45 m long, stiffness 2700 N m² (alt: 4.57 m, 2522 N m²)")
+               for w in words), words
+    assert any(w.startswith("Takes off <b>at 9.08 m/s</b>") for w in words)
+    # nothing to say when pole and take-off are the same
+    assert cmp.setup_differences(alt, alt) == [] and cmp.setup_change(alt, alt) == {}
+
+
+@pytest.mark.parametrize("pole", [{"stiffness": 2600.0, "length": 4.5, "axial_stiffness": None},
+                                  {"stiffness_Nm2": 2600.0, "length_m": 4.5,
+                                   "axial_stiffness_N": None}])
+def test_pole_keys_old_and_new(alt, pole):
+    r = replace(alt, summary=dict(alt.summary, pole=pole))
+    pp = r.pole_properties
+    assert (pp.stiffness, pp.length, pp.axial_stiffness) == (2600.0, 4.5, None)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vaultopt.model.takeoff import speed_angle
 from vaultopt.results import store as res_io
 from vaultopt.reporting import figures as fg
 from vaultopt.reporting.runs import Run, joint_name
@@ -40,6 +41,12 @@ def _metrics(n_joints: int = 2) -> list[Metric]:
          Metric("decathlon_points", "decathlon points", "", "int"),
          Metric("peak_x_m", "peak x (bar zone -0.80 .. 0)", "m", "+.3f"),
          Metric("in_bar_zone", "peak in the bar zone", "", "bool"),
+         Metric("pole_stiffness_Nm2", "pole stiffness", "N m²", ".0f"),
+         Metric("pole_length_m", "pole length", "m", ".3f"),
+         Metric("pole_axial_stiffness_N", "pole axial stiffness", "N", ".0f"),
+         Metric("takeoff_speed_mps", "take-off speed", "m/s", ".2f"),
+         Metric("takeoff_angle_deg", "take-off angle", "deg", ".1f"),
+         Metric("takeoff_x_m", "take-off x of the arms' CoM", "m", ".3f"),
          Metric("release_time_s", "release time", "s", ".3f"),
          Metric("min_chord_ratio", "minimum chord / L", "", ".3f"),
          Metric("max_bend_time_s", "time of maximum pole bend", "s", ".3f"),
@@ -75,6 +82,14 @@ def metric_value(run: Run, key: str):
         return run.release_time_s
     if key == "peak_x_m":
         return run.peak_x_m
+    if key.startswith("pole_"):
+        pp = run.pole_properties
+        if pp is None:
+            return None
+        return {"pole_stiffness_Nm2": pp.stiffness, "pole_length_m": pp.length,
+                "pole_axial_stiffness_N": pp.axial_stiffness}[key]
+    if key.startswith("takeoff_"):
+        return takeoff(run).get(key)
     if key == "max_bend_time_s":
         return float(run.t[int(np.argmin(run.col("chord_ratio")))]) if run.has(
             "chord_ratio") else None
@@ -88,6 +103,20 @@ def metric_value(run: Run, key: str):
         c = key.replace("_release_J", "_J")
         return float(run.col(c)[-1]) if run.has(c) else None
     return run.get(key)
+
+
+def takeoff(run: Run) -> dict:
+    """Take-off of a run from its first trajectory row (an optimiser may have changed it):
+    speed (m/s) and angle above the horizontal (deg) of the arms' CoM velocity
+    (``model.takeoff.speed_angle``), and the arms' CoM x (m). Empty if unknown."""
+    try:
+        x0 = np.asarray(run.initial_state(), float)
+    except (AttributeError, TypeError, KeyError):
+        return {}
+    nq = len(x0) // 2
+    speed, angle = speed_angle(float(x0[nq]), float(x0[nq + 1]))
+    return {"takeoff_speed_mps": float(speed), "takeoff_angle_deg": math.degrees(float(angle)),
+            "takeoff_x_m": float(x0[0])}
 
 
 def format_value(v, fmt: str) -> str:
@@ -259,6 +288,61 @@ def _torque_sentences(a: Run, b: Run, j: int) -> list[str]:
     return out
 
 
+def setup_change(a: Run, b: Run) -> dict:
+    """How the pole and the take-off of ``a`` differ from ``b`` (an optimiser with a free pole,
+    speed or angle changes them): dict with ``pole`` (words such as "11.5 cm shorter",
+    "3.7 % stiffer", and both poles), ``speed`` (both take-off speeds and angles) and ``x``
+    (the take-off x difference, m) when they differ; empty when they are the same."""
+    out = {}
+    pa, pb = a.pole_properties, b.pole_properties
+    if pa is not None and pb is not None:
+        dl, dB = pa.length - pb.length, pa.stiffness - pb.stiffness
+        words = []
+        if abs(dl) >= 0.0005:
+            words.append(f"{abs(dl) * 100:.1f} cm {'longer' if dl > 0 else 'shorter'}")
+        if abs(dB) >= 0.5:
+            words.append(f"{abs(dB) / pb.stiffness * 100:.1f} % "
+                         f"{'stiffer' if dB > 0 else 'softer'}")
+        if words:
+            out["pole"] = dict(words=" and ".join(words), a=pa, b=pb)
+    ta, tb = takeoff(a), takeoff(b)
+    if ta and tb:
+        ds = ta["takeoff_speed_mps"] - tb["takeoff_speed_mps"]
+        dg = ta["takeoff_angle_deg"] - tb["takeoff_angle_deg"]
+        if abs(ds) >= 0.005 or abs(dg) >= 0.05:
+            out["speed"] = dict(a=ta, b=tb)
+        dx = ta["takeoff_x_m"] - tb["takeoff_x_m"]
+        if abs(dx) >= 0.005:
+            out["x"] = dict(dx=dx, a=ta["takeoff_x_m"], b=tb["takeoff_x_m"])
+    return out
+
+
+def _takeoff_words(t) -> str:
+    return (f"{t['takeoff_speed_mps']:.2f} m/s, {num(t['takeoff_angle_deg'], '.1f')}° above "
+            "the horizontal")
+
+
+def setup_differences(a: Run, b: Run) -> list[str]:
+    """The pole and the take-off of ``a`` against ``b`` in sentences, when they differ."""
+    ch, A, B = setup_change(a, b), a.label, b.label
+    out = []
+    if "pole" in ch:
+        p = ch["pole"]
+        out.append(f"{A}'s pole is {p['words']}: {p['a'].length:.3f} m long, stiffness "
+                   f"{p['a'].stiffness:.0f} N m² ({B}: {p['b'].length:.3f} m, "
+                   f"{p['b'].stiffness:.0f} N m²)")
+    if "speed" in ch:
+        tb = ch["speed"]["b"]
+        out.append(f"{A} takes off at {_takeoff_words(ch['speed']['a'])} ({B}: "
+                   f"{tb['takeoff_speed_mps']:.2f} m/s, {num(tb['takeoff_angle_deg'], '.1f')}°)")
+    if "x" in ch:
+        x = ch["x"]
+        out.append(f"{A} takes off {abs(x['dx']) * 100:.0f} cm "
+                   f"{'closer to' if x['dx'] < 0 else 'further from'} the box (arms' CoM at "
+                   f"x = {x['a']:.2f} m against {x['b']:.2f} m)")
+    return out
+
+
 def differences(a: Run, b: Run) -> list[str]:
     """How run ``a`` differs from run ``b``, in sentences with numbers (subject: ``a``)."""
     A, B = a.label, b.label
@@ -282,6 +366,7 @@ def differences(a: Run, b: Run) -> list[str]:
         out.append(f"{A}'s peak lies {abs(dx) * 100:.0f} cm "
                    f"{'further towards the mat' if dx < 0 else 'further back towards the runway'}"
                    f" (x = {xa:+.2f} m against {xb:+.2f} m)")
+    out += setup_differences(a, b)
     dt = a.release_time_s - b.release_time_s
     if abs(dt) >= 0.0005:
         out.append(f"{A} releases {_ms(dt)} {'later' if dt > 0 else 'earlier'} "

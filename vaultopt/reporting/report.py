@@ -24,6 +24,7 @@ from vaultopt._version import __version__
 from vaultopt.model.athlete import Chain
 from vaultopt.model.constants import G, GROUND_Y
 from vaultopt.model.torques import TorqueProfile
+from vaultopt.reporting.compare import setup_change
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
@@ -439,6 +440,26 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
             why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
             out.append(f"{html.escape(r.label)} is not a valid vault: {html.escape(why)} "
                        "(no decathlon points).")
+    ch, lb = setup_change(a, b), html.escape(b.label)
+    if "pole" in ch:
+        p = ch["pole"]
+        out.append(f"Uses <b>another pole</b>, {p['words']}: {p['a'].length:.2f} m long, "
+                   f"stiffness {p['a'].stiffness:.0f} N m² ({lb}: {p['b'].length:.2f} m, "
+                   f"{p['b'].stiffness:.0f} N m²).")
+    if "speed" in ch:
+        sa, sb = ch["speed"]["a"], ch["speed"]["b"]
+        out.append(f"Takes off <b>at {sa['takeoff_speed_mps']:.2f} m/s</b>, "
+                   f"{num(sa['takeoff_angle_deg'], '.1f')}° above the horizontal ({lb}: "
+                   f"{sb['takeoff_speed_mps']:.2f} m/s, {num(sb['takeoff_angle_deg'], '.1f')}°).")
+    if "x" in ch:
+        x = ch["x"]
+        same = ""
+        if a.has("chord_ratio") and b.has("chord_ratio"):
+            ra, rb = float(a.col("chord_ratio")[0]), float(b.col("chord_ratio")[0])
+            if abs(ra - rb) < 0.0005:
+                same = f" (the same chord at take-off, {ra:.3f} of the pole length)"
+        out.append(f"Takes off {abs(x['dx']) * 100:.0f} cm "
+                   f"{'closer to' if x['dx'] < 0 else 'further from'} the box{same}.")
     T = min(a.release_time_s, b.release_time_s)
     for j in range(1, min(a.n_joints, b.n_joints) + 1):
         out += _torque_changes(a, b, j, intervals, T)
