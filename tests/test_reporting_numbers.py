@@ -291,3 +291,15 @@ def test_pole_keys_old_and_new(alt, pole):
     r = replace(alt, summary=dict(alt.summary, pole=pole))
     pp = r.pole_properties
     assert (pp.stiffness, pp.length, pp.axial_stiffness) == (2600.0, 4.5, None)
+
+
+# ============================================================================ pole energy
+def test_report_states_the_pole_energy_at_takeoff(alt):
+    tr = alt.trajectory
+    E_pole = float(tr["E_pole_J"][0])
+    E0 = float(tr["E_total_J"][0]) - 70.0 * 9.81 * 0.20
+    assert 300 < E_pole < 500
+    html = rp.report_html(alt, [], None, phase_events(alt), _cheap_figs([alt]))
+    assert (f"it stores {E_pole:.0f} J, {E_pole / E0 * 100:.0f} % of the take-off energy "
+            f"({E0:.0f} J above the ground)") in html
+    assert "already planted and bent (chord 0.935 of its length)" in html

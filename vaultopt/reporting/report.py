@@ -534,12 +534,35 @@ def _limits_items(run: Run) -> list[str]:
     items.append(f"Pole: {pp.length:.2f} m long, bending stiffness {pp.stiffness:.0f} N m²"
                  + (f", axial spring {pp.axial_stiffness:.0f} N" if pp.axial_stiffness else "")
                  + ".")
+    pe = pole_energy_at_takeoff(run)
+    if pe is not None:
+        items.append(f"At take-off the pole is already planted and bent (chord "
+                     f"{num(pe['chord_ratio'], '.3f')} of its length): it stores "
+                     f"{num(pe['E_pole_J'], '.0f')} J, {num(pe['share'] * 100, '.0f')} % of the "
+                     f"take-off energy ({num(pe['E_takeoff_J'], '.0f')} J above the ground). A real "
+                     "pole is straight when planted: this energy would first have to come out "
+                     "of the run-up.")
     if run.kind == "optimise":
         items += _optimiser_limits(lim, p)
     items.append(f"A valid vault releases with the body moving towards the mat and peaks over the "
                  f"bar zone, {abs(lim.bar_x_max):.2f} to {abs(lim.bar_x_min):.2f} m beyond the "
                  "back of the box.")
     return items
+
+
+def pole_energy_at_takeoff(run: Run) -> dict | None:
+    """The pole's strain energy at t = 0 (J), the take-off energy above ground (J: E_total at
+    t = 0 minus total mass × g × 0.20 m, the energy the work limit is measured against), its
+    share and the chord ratio at t = 0; None without those columns. From the trajectory, so
+    that a summary's ``energy_takeoff_J`` (from the box in older results, above ground in newer
+    ones) does not matter."""
+    if not (run.has("E_pole_J") and run.has("E_total_J")):
+        return None
+    E_pole = float(run.col("E_pole_J")[0])
+    E0 = float(run.col("E_total_J")[0]) - Chain(run.segments).total_mass * G * GROUND_Y
+    cr = float(run.col("chord_ratio")[0]) if run.has("chord_ratio") else None
+    return dict(E_pole_J=E_pole, E_takeoff_J=E0, share=E_pole / E0 if E0 > 0 else None,
+                chord_ratio=cr)
 
 
 def _optimiser_limits(lim, p) -> list[str]:
