@@ -125,3 +125,61 @@ def test_animation_gif(runs):
     assert frames[0].std() > 10
     assert np.abs(frames[0] - frames[1]).mean() > 0.5        # the picture moves
     assert np.abs(frames[1] - frames[2]).mean() > 0.5
+
+
+# ============================================================================ heights and labels
+def _texts_apart(fig, texts):
+    """Pairwise: the window extents of ``texts`` (Agg renderer) do not intersect."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    boxes = [t.get_window_extent(r) for t in texts]
+    for i in range(len(boxes)):
+        for j in range(i + 1, len(boxes)):
+            assert not boxes[i].overlaps(boxes[j]), (texts[i].get_text(), texts[j].get_text())
+
+
+def test_com_path_labels_of_close_peaks_do_not_overlap(runs):
+    from dataclasses import replace
+    a = runs[0]
+    b = replace(a, label="alt + 1 cm", trajectory=dict(
+        a.trajectory, com_y_m=np.asarray(a.trajectory["com_y_m"]) + 0.01))
+    fig = fg.com_path_figure([a, b])
+    ax = fig.axes[0]
+    labels = [t for t in ax.texts if " m " in t.get_text() or t.get_text().endswith(" m")]
+    assert len(labels) == 2
+    h = a.peak_height_m
+    assert {t.get_text() for t in labels} == {f"{h:.2f} m alt", f"{h + 0.01:.2f} m alt + 1 cm"}
+    stars = [ln for ln in ax.lines if ln.get_marker() == "*"]
+    _texts_apart(fig, labels + [ax.get_legend()])
+    fig.canvas.draw()
+    rend = fig.canvas.get_renderer()
+    for t in labels:       # no label over the other run's star either
+        for st in stars:
+            if st.get_color() != t.get_color():
+                assert not t.get_window_extent(rend).overlaps(st.get_window_extent(rend))
+    # still apart in the saved file's resolution, and reproducible
+    png = fg.figure_bytes(fig, "png")
+    assert fg.figure_bytes(fig, "png") == png
+    fig.set_dpi(150)
+    _texts_apart(fig, labels + [ax.get_legend()])
+
+
+def test_positions_are_heights_above_ground(runs):
+    """Every position figure plots y - 0.20 (ground at 0): the peak star sits at the height its
+    label states; titles name the pole."""
+    run = runs[0]
+    h = run.peak_height_m
+    for fig in (fg.vault_diagram(run), fg.vault_diagrams(runs), fg.com_path_figure(runs)):
+        ax = fig.axes[0]
+        assert ax.get_ylabel() == "height above ground (m)"
+        stars = [ln for ln in ax.lines if ln.get_marker() == "*"]
+        assert stars
+        assert float(stars[0].get_ydata()[-1]) == pytest.approx(h, abs=1e-9)
+        title = ax.get_title()
+        assert "pole B = 2522 N m², L = 4.57 m" in title, title
+    ax = fg.vault_diagram(run).axes[0]
+    assert any(t.get_text().startswith(f"peak {h:.2f} m") for t in ax.texts)
+    # the ground line at 0, the box below it
+    assert any(list(ln.get_ydata()) == [0.0, 0.0] for ln in ax.lines)
+    for f in (fg.torques_figure(runs), fg.angles_figure(runs), fg.work_figure(runs)):
+        assert "pole B = 2522 N m², L = 4.57 m" in f.get_suptitle()

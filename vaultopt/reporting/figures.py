@@ -8,8 +8,10 @@ of :class:`vaultopt.compare.Run`) and returns a ``matplotlib.figure.Figure`` (no
 result writer. No physics here: the drawing uses trajectory columns, and the pole shape comes from
 the model's own pole solver (:class:`vaultopt.model.pole.PoleSolver`).
 
-Coordinates (deviation D9): origin at the pole tip in the box, ground at y = 0.20 m, the athlete
-moves towards −x, the bar zone is x in [−0.80, 0] m.
+Coordinates: the model's (deviation D9: origin at the pole tip in the box, ground at y = 0.20 m),
+but every vertical position axis shows the **height above the ground**, y − 0.20 m (ground at 0,
+the box's floor at −0.20 m), so that a peak labelled 6.63 m sits at 6.63 on the axis. The athlete
+moves towards −x, the bar zone is x in [−0.80, 0] m. Titles name the pole (B, L) of each vault.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from vaultopt.model.athlete import REIJNE2016_SEGMENTS  # noqa: E402
 from vaultopt.model.constants import BAR_ZONE, G, GROUND_Y  # noqa: E402
 from vaultopt.model.pole import PoleSolver  # noqa: E402
+from vaultopt.reporting.text import num, torque_sense  # noqa: E402
 
 RC = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 8,
       "xtick.labelsize": 8, "ytick.labelsize": 8, "axes.grid": True, "grid.alpha": 0.3,
@@ -202,6 +205,30 @@ def _released(run):
     return bool(r)
 
 
+def _h(y):
+    """Height above the ground (m) of a model y (m from the origin, 0.20 m below ground)."""
+    return np.asarray(y, dtype=float) - GROUND_Y
+
+
+def pole_text(run) -> str | None:
+    """The pole of a run for titles: "pole B = 2522 N m², L = 4.57 m" (None if unknown)."""
+    pp = getattr(run, "pole_properties", None)
+    if pp is None:
+        return None
+    return f"pole B = {pp.stiffness:.0f} N m², L = {pp.length:.2f} m"
+
+
+def poles_title(runs) -> str | None:
+    """One line naming the poles of the runs: the pole, when all use the same one, else each
+    run's ("optimal: pole B = ..., L = ...; hand-tuned: ...")."""
+    texts = [pole_text(r) for r in runs]
+    if all(t is None for t in texts):
+        return None
+    if len(set(texts)) == 1:
+        return texts[0]
+    return "; ".join(f"{_label(r)}: {t or 'pole unknown'}" for r, t in zip(runs, texts))
+
+
 def _peak(run):
     """(x, y) of the peak CoM position (y from the origin), or None."""
     if not _released(run):
@@ -214,12 +241,13 @@ def _scene(ax, runs, xlim=None, ylim=None):
     """Ground, box and bar zone, equal axes."""
     bz = _bar_zone(runs[0])
     ax.axvspan(bz[0], bz[1], color="0.85", zorder=0, lw=0)
-    ax.axhline(GROUND_Y, color="0.3", lw=1.0, zorder=1)
-    # planting box: back wall at x = 0 (pole tip at the origin), floor rising towards the runway
-    ax.fill([0.0, 0.0, 1.0], [GROUND_Y, 0.0, GROUND_Y], color="0.45", zorder=1, lw=0)
+    ax.axhline(0.0, color="0.3", lw=1.0, zorder=1)
+    # planting box: back wall at x = 0 (pole tip 0.20 m below ground), floor rising towards the
+    # runway
+    ax.fill([0.0, 0.0, 1.0], [0.0, -GROUND_Y, 0.0], color="0.45", zorder=1, lw=0)
     ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x (m)  ← mat · runway →")
-    ax.set_ylabel("y (m), ground at 0.20")
+    ax.set_ylabel("height above ground (m)")
     if xlim:
         ax.set_xlim(*xlim)
     if ylim:
@@ -247,7 +275,8 @@ def _extent(runs, margin=0.3, shapes=None, every=0.1):
             xs.append(pk[0])
             ys.append(pk[1])
     xs += list(_bar_zone(runs[0]))
-    return (min(xs) - margin, max(xs) + margin), (-0.1, max(ys) + margin + 0.4)
+    return (min(xs) - margin, max(xs) + margin), (-0.1 - GROUND_Y,
+                                                  max(ys) - GROUND_Y + margin + 0.4)
 
 
 # ============================================================================ vault diagram
@@ -268,26 +297,27 @@ def draw_vault(ax, run, every: float = 0.1, title: str | None = None, vel_scale:
     for i in rows:
         c = cmap(norm(t[i]))
         px, py = shapes(i)
-        ax.plot(px, py, color=c, lw=1.3, zorder=3)
+        ax.plot(px, _h(py), color=c, lw=1.3, zorder=3)
         pts = np.array(body_points(run, i))
-        ax.plot(pts[:, 0], pts[:, 1], color=c, lw=2.6, solid_capstyle="round", zorder=4)
-        ax.plot(pts[0, 0], pts[0, 1], "o", color=c, ms=2.5, zorder=4)   # hands on the pole top
-        cx, cy = float(_col(run, "com_x_m")[i]), float(_col(run, "com_y_m")[i])
+        ax.plot(pts[:, 0], _h(pts[:, 1]), color=c, lw=2.6, solid_capstyle="round", zorder=4)
+        ax.plot(pts[0, 0], _h(pts[0, 1]), "o", color=c, ms=2.5, zorder=4)   # hands on the pole
+        cx, cy = float(_col(run, "com_x_m")[i]), float(_col(run, "com_y_m")[i]) - GROUND_Y
         vx, vy = float(_col(run, "com_vx_mps")[i]), float(_col(run, "com_vy_mps")[i])
         ax.annotate("", xy=(cx + vel_scale * vx, cy + vel_scale * vy), xytext=(cx, cy),
                     arrowprops=dict(arrowstyle="-|>", color=VEL_COLOR, lw=1.1, shrinkA=0,
                                     shrinkB=0, mutation_scale=8), zorder=6)
     # CoM path: line, dots every 0.02 s
-    ax.plot(_col(run, "com_x_m"), _col(run, "com_y_m"), color="k", lw=0.8, zorder=5)
+    ax.plot(_col(run, "com_x_m"), _h(_col(run, "com_y_m")), color="k", lw=0.8, zorder=5)
     tt = np.arange(0.0, t[-1] + 1e-9, 0.02)
-    ax.plot(np.interp(tt, t, _col(run, "com_x_m")), np.interp(tt, t, _col(run, "com_y_m")),
+    ax.plot(np.interp(tt, t, _col(run, "com_x_m")), _h(np.interp(tt, t, _col(run, "com_y_m"))),
             ".", color="k", ms=2.5, zorder=5)
     if _released(run):
         fx, fy = flight_path(run)
+        fy = _h(fy)
         ax.plot(fx, fy, color="k", lw=0.8, ls="--", zorder=5)
         ax.plot(fx[-1], fy[-1], "*", color=VEL_COLOR, ms=10, zorder=7)
-        h = fy[-1] - GROUND_Y
-        ax.annotate(f"peak {h:.2f} m\nat x = {fx[-1]:+.2f} m", (fx[-1], fy[-1]),
+        ax.annotate(f"peak {num(fy[-1], '.2f')} m\nat x = {num(fx[-1], '+.2f')} m",
+                    (fx[-1], fy[-1]),
                     xytext=(8, -2), textcoords="offset points", ha="left", va="top",
                     fontsize=8, zorder=8)
     if colorbar:
@@ -319,8 +349,10 @@ def vault_diagram(run, every: float = 0.1, w=5.0) -> Figure:
     ax = fig.add_subplot()
     _scene(ax, [run], xl, yl)
     out = getattr(run, "outcome", run.summary.get("outcome", ""))
+    pole = pole_text(run)
     draw_vault(ax, run, every, shapes=shapes,
-               title=f"{_label(run)} — {str(out).replace('_', ' ')}")
+               title=f"{_label(run)} — {str(out).replace('_', ' ')}"
+                     + (f"\n{pole}" if pole else ""))
     _legend_note(ax, every)
     return fig
 
@@ -345,6 +377,9 @@ def vault_diagrams(runs, every: float = 0.1) -> Figure:
         out = getattr(r, "outcome", "")
         if out and out != "valid":
             ttl += f" ({str(out).replace('_', ' ')})"
+        pole = pole_text(r)
+        if pole:
+            ttl += f"\n{pole}"
         draw_vault(ax, r, every, title=ttl, shapes=shapes[k], norm=norm, colorbar=False)
         if k:
             ax.set_ylabel("")
@@ -386,7 +421,9 @@ def _timeplot(runs, panels, title=None, w=6.5, h=None, ncols=1, legend_loc="best
     for ax in axes[-ncols:]:
         ax.set_xlabel("time from take-off (s); dotted: release")
     if title:
-        fig.suptitle(title)
+        poles = poles_title(runs)
+        fig.suptitle(title + (f"\n{poles}" if poles else ""),
+                     fontsize=RC["axes.titlesize"] if not poles or len(poles) < 90 else 8)
     return fig
 
 
@@ -395,8 +432,8 @@ def torques_figure(runs) -> Figure:
     """M1 (wrist) and M2 (shoulder) against time (thesis fig. 6.3)."""
     n = max(getattr(r, "n_joints", 2) for r in runs)
     names = {1: "wrist", 2: "shoulder"}
-    panels = [(f"M{j} {names.get(j, f'joint {j}')} (N m)", [(f"M{j}_Nm", 1.0, None)])
-              for j in range(1, n + 1)]
+    panels = [(f"M{j} {names.get(j, f'joint {j}')} (N m)\n+ {torque_sense(j, 1)}",
+               [(f"M{j}_Nm", 1.0, None)]) for j in range(1, n + 1)]
     return _timeplot(runs, panels, title="Joint torques")
 
 
@@ -451,32 +488,68 @@ def energies_figure(runs) -> Figure:
         ax.set_xlabel("time from take-off (s)")
         ax.set_ylabel("energy (J)")
         ax.legend(frameon=False, ncols=2)
-        ax.set_title(f"Energies — {_label(r)}")
+        pole = pole_text(r)
+        ax.set_title(f"Energies — {_label(r)}" + (f"\n{pole}" if pole else ""))
         return fig
-    panels = [(f"{lab.split(' (')[0]} (J)", [(c, s, None)]) for c, s, lab in ENERGY_SERIES
-              if c != "E_rot_J"]
+    names = {"E_pot_J": "potential, from the box", "E_total_J": "total, from the box"}
+    panels = [(f"{names.get(c, lab.split(' (')[0])} (J)", [(c, s, None)])
+              for c, s, lab in ENERGY_SERIES if c != "E_rot_J"]
     return _timeplot(runs, panels, title="Energies", ncols=2, w=8.0)
+
+
+def separate_labels(fig, texts, pad_pt: float = 2.0, avoid=()) -> None:
+    """Move annotation labels (offsets in points) until no two of their boxes overlap, nor any
+    of ``avoid`` (artists such as a legend): each label in turn, in the order given, is moved
+    down below the boxes it would overlap. The figure is laid out once and the layout frozen,
+    so that the labels stay apart when saved (any dpi: offsets and text sizes are in points)."""
+    fig.canvas.draw()
+    fig.set_layout_engine("none")
+    r = fig.canvas.get_renderer()
+    px_per_pt = fig.dpi / 72.0
+    placed = [a.get_window_extent(r) for a in avoid]
+    for t in texts:
+        for _ in range(len(texts) + len(placed) + 5):
+            bb = t.get_window_extent(r)
+            hit = [p for p in placed if bb.overlaps(p)]
+            if not hit:
+                break
+            dy_px = min(p.y0 for p in hit) - bb.y1 - pad_pt * px_per_pt
+            x, y = t.xyann
+            t.xyann = (x, y + dy_px / px_per_pt)
+        placed.append(t.get_window_extent(r))
 
 
 @styled
 def com_path_figure(runs) -> Figure:
-    """CoM paths overlaid, with the flight to the peak, ground, box and bar zone."""
+    """CoM paths overlaid, with the flight to the peak, ground, box and bar zone; heights above
+    the ground. Peak labels are kept apart (peaks a centimetre apart get stacked labels)."""
     xl, yl = _extent(runs)
-    fig = new_figure(*_size_for(xl, yl, 4.2, extra_w=0.4, extra_h=0.8))
+    fig = new_figure(*_size_for(xl, yl, 4.2, extra_w=0.4, extra_h=1.0))
     ax = fig.add_subplot()
     _scene(ax, runs, xl, yl)
+    labels, stars = [], []
     for i, r in enumerate(runs):
-        ax.plot(_col(r, "com_x_m"), _col(r, "com_y_m"), color=_color(i), ls=_style(i),
+        ax.plot(_col(r, "com_x_m"), _h(_col(r, "com_y_m")), color=_color(i), ls=_style(i),
                 label=_label(r))
-        ax.plot(_col(r, "com_x_m")[-1], _col(r, "com_y_m")[-1], "o", color=_color(i), ms=4)
+        ax.plot(_col(r, "com_x_m")[-1], _h(_col(r, "com_y_m")[-1]), "o", color=_color(i), ms=4)
         if _released(r):
             fx, fy = flight_path(r)
+            fy = _h(fy)
             ax.plot(fx, fy, color=_color(i), ls=":", lw=1.2)
-            ax.plot(fx[-1], fy[-1], "*", color=_color(i), ms=10)
-            ax.annotate(f"{fy[-1] - GROUND_Y:.2f} m", (fx[-1], fy[-1]), xytext=(4, 4),
-                        textcoords="offset points", color=_color(i), fontsize=8)
-    ax.set_title("Centre-of-mass path\n(dot: release, dotted: flight, star: peak)")
-    ax.legend(frameon=False, loc="upper right")
+            stars += ax.plot(fx[-1], fy[-1], "*", color=_color(i), ms=10)
+            text = f"{num(fy[-1], '.2f')} m" + (f" {_label(r)}" if len(runs) > 1 else "")
+            labels.append((float(fy[-1]), ax.annotate(
+                text, (fx[-1], fy[-1]), xytext=(8, 4), textcoords="offset points",
+                color=_color(i), fontsize=8, va="bottom", zorder=8,
+                bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.8))))
+    poles = poles_title(runs)
+    ax.set_title("Centre-of-mass path\n(dot: release, dotted: flight, star: peak)"
+                 + (f"\n{poles}" if poles else ""),
+                 fontsize=RC["axes.titlesize"] if not poles or len(poles) < 60 else 7.5)
+    leg = ax.legend(frameon=False, loc="upper right")
+    # the highest peak keeps its label where it is; lower ones move down out of its way
+    labels.sort(key=lambda p: -p[0])
+    separate_labels(fig, [t for _, t in labels], avoid=[leg] + stars)
     return fig
 
 
@@ -493,19 +566,20 @@ def animation_gif(run, fps: int = 20, step: float = 0.025, dpi: int = 80,
     xl, yl = _extent([run], shapes=[shapes], every=step)
     _scene(ax, [run], xl, yl)
     t = _col(run, "time_s")
-    cxs, cys = _col(run, "com_x_m"), _col(run, "com_y_m")
+    cxs, cys = _col(run, "com_x_m"), _h(_col(run, "com_y_m"))
     times = list(np.arange(0.0, t[-1], step)) + [float(t[-1])]
     rows = [int(np.argmin(np.abs(t - tk))) for tk in times]
     flight = []
     if _released(run):
         fx, fy = flight_path(run, 12)
-        flight = list(zip(fx[1:], fy[1:]))
+        flight = list(zip(fx[1:], _h(fy[1:])))
     pole_ln, = ax.plot([], [], color="#1f77b4", lw=2.0, zorder=3)
     body_ln, = ax.plot([], [], color="k", lw=3.0, solid_capstyle="round", zorder=4)
     trail, = ax.plot([], [], color="#d62728", lw=1.0, zorder=5)
     com_pt, = ax.plot([], [], "o", color="#d62728", ms=5, zorder=6)
     txt = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9)
-    ax.set_title(_label(run))
+    pole = pole_text(run)
+    ax.set_title(_label(run) + (f" — {pole}" if pole else ""))
     fig.canvas.draw()                 # lay out once; the frames keep that layout (fast)
     fig.set_layout_engine("none")
     with tempfile.TemporaryDirectory() as td:
@@ -514,9 +588,9 @@ def animation_gif(run, fps: int = 20, step: float = 0.025, dpi: int = 80,
         with writer.saving(fig, path, dpi):
             for k, i in enumerate(rows):
                 px, py = shapes(i)
-                pole_ln.set_data(px, py)
+                pole_ln.set_data(px, _h(py))
                 pts = np.array(body_points(run, i))
-                body_ln.set_data(pts[:, 0], pts[:, 1])
+                body_ln.set_data(pts[:, 0], _h(pts[:, 1]))
                 trail.set_data(cxs[:i + 1], cys[:i + 1])
                 com_pt.set_data([cxs[i]], [cys[i]])
                 txt.set_text(f"t = {t[i]:.2f} s  (pole support)")
@@ -534,7 +608,7 @@ def animation_gif(run, fps: int = 20, step: float = 0.025, dpi: int = 80,
                     com_pt.set_data([x], [y])
                     txt.set_text(f"t = {T + tp * (k + 1) / len(flight):.2f} s  (flight)")
                     writer.grab_frame()
-                txt.set_text(f"peak {fys[-1] - GROUND_Y:.2f} m at x = {fxs[-1]:+.2f} m")
+                txt.set_text(f"peak {num(fys[-1], '.2f')} m at x = {num(fxs[-1], '+.2f')} m")
             for _ in range(hold_frames):
                 writer.grab_frame()
         with open(path, "rb") as fh:
