@@ -81,6 +81,10 @@ def test_no_negative_zero_in_csv_and_tables(alt):
            "cases": [dict(case="x", description="x", peak_height_m=6.0, loss_m=-1e-9,
                           release_time_s=0.9, outcome="valid")]}
     texts["robustness"] = rp.robustness_csv(rob)
+    texts["words"] = "\n".join(cmp.differences(tiny, same) + cmp.differences(same, tiny))
+    f = fg.torques_figure([tiny])
+    texts["html"] = rp.report_html(tiny, [same], rob, phase_events(tiny),
+                                   {"vault": f, "torques": f})
     for name, text in texts.items():
         assert not NEG_ZERO.search(text), (name, NEG_ZERO.findall(text)[:5])
     # and the numbers are there
@@ -215,8 +219,7 @@ def test_robustness_flags_the_limits_a_case_breaks(tight):
     up = cases["all +5%"]
     assert up["outcome"] == "valid" and up["loss_m"] < 0          # higher than the plan ...
     assert up["limits_broken"][0] == "shoulder torque 315 N m > 310 N m"   # ... by breaking
-    assert re.fullmatch(r"positive work 5\d % > 55 % of the take-off energy",
-                        up["limits_broken"][1]), up["limits_broken"]
+    assert re.fullmatch(r"positive work 5\d % > 55 %", up["limits_broken"][1]), up["limits_broken"]
     assert cases["all -5%"]["limits_broken"] == []
     head, *body = list(csv.reader(io.StringIO(rp.robustness_csv(rob))))
     assert head[-1] == "limits_broken"
@@ -224,11 +227,12 @@ def test_robustness_flags_the_limits_a_case_breaks(tight):
     assert rows["nominal"][-1] == "none" and rows["all -5%"][-1] == "none"
     assert rows["all +5%"][-1].startswith("shoulder torque 315 N m > 310 N m; positive work")
     words = rp.robustness_sentence(rob)
-    assert "only by breaking a limit of the problem" in words and "all torques +5 %" in words
-    assert "a height above the plan is not a better plan" in words
+    assert "valid only by breaking a limit of the problem" in words
+    assert "all torques +5 %" in words
+    assert "a height above the plan that way is not a better plan" in words
     html = rp.report_html(run, [], rob, phase_events(run), _cheap_figs([run]))
     assert re.search(r"breaks: shoulder torque 315 N m &gt; 310 N m; positive work 5\d % &gt; "
-                     r"55 % of the take-off energy", html)
+                     r"55 %", html)
 
 
 def test_limits_check_reads_every_kind_of_limit(tight, problem):
@@ -240,9 +244,10 @@ def test_limits_check_reads_every_kind_of_limit(tight, problem):
     lim = replace(problem.limits, M_max=(500.0, 310.0), M_omega0=(20.0, 15.0))
     broken = check(replace(problem, limits=lim), cols, ALT, peak_x=0.5)
     text = "; ".join(broken)
-    assert "shoulder joint speed" in text and "where its torque-velocity limit is zero" in text
+    assert re.search(r"shoulder speed \d+\.\d rad/s > 15 rad/s \(torque-velocity limit zero\)",
+                     text), text
     assert "arm rotation rate" in text and "rad/s > 10.0 rad/s" in text
-    assert "peak x = +0.50 m outside the bar zone -0.80 to 0.00 m" in text
+    assert "peak x +0.50 m outside the bar zone -0.80..0.00 m" in text
     # the work fraction: W+ over E_total(0) - m g 0.20 (not over E_total(0) from the box)
     W = float(cols["W1_pos_J"][-1] + cols["W2_pos_J"][-1])
     E_box = float(cols["E_total_J"][0])

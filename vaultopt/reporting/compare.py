@@ -153,7 +153,7 @@ def comparison_table(runs: list[Run]) -> dict:
         values[m.key] = vals
         name = m.name
         if m.key == "peak_x_m":
-            name = f"peak x (bar zone {bz[0]:.2f} .. {bz[1]:.2f})"
+            name = f"peak x (bar zone {num(bz[0], '.2f')} .. {num(bz[1], '.2f')})"
         row = [name, m.unit] + [format_value(v, m.fmt) for v in vals]
         for v in vals[1:]:
             if m.fmt in ("str", "bool") or v is None or vals[0] is None:
@@ -365,7 +365,7 @@ def differences(a: Run, b: Run) -> list[str]:
         dx = xa - xb
         out.append(f"{A}'s peak lies {abs(dx) * 100:.0f} cm "
                    f"{'further towards the mat' if dx < 0 else 'further back towards the runway'}"
-                   f" (x = {xa:+.2f} m against {xb:+.2f} m)")
+                   f" (x = {num(xa, '+.2f')} m against {num(xb, '+.2f')} m)")
     out += setup_differences(a, b)
     dt = a.release_time_s - b.release_time_s
     if abs(dt) >= 0.0005:
@@ -380,7 +380,7 @@ def differences(a: Run, b: Run) -> list[str]:
                    f"{ca:.3f} L at {tba:.2f} s against {cb:.3f} L at {tbb:.2f} s")
     ma, mb = metric_value(a, "max_bending_moment_Nm"), metric_value(b, "max_bending_moment_Nm")
     if ma is not None and mb is not None and abs(ma - mb) >= 1:
-        out.append(f"largest pole bending moment {ma - mb:+.0f} N m "
+        out.append(f"largest pole bending moment {num(ma - mb, '+.0f')} N m "
                    f"({ma:.0f} against {mb:.0f} N m)")
     for j in range(1, min(a.n_joints, b.n_joints) + 1):
         out += _torque_sentences(a, b, j)
@@ -389,13 +389,15 @@ def differences(a: Run, b: Run) -> list[str]:
         if wa is not None and wb is not None and (abs(wa - wb) >= 1 or
                                                   (pa is not None and pb is not None
                                                    and abs(pa - pb) >= 1)):
-            pos = (f", positive work {pa - pb:+.0f} J" if pa is not None and pb is not None
+            pos = (f", positive work {num(pa - pb, '+.0f')} J"
+                   if pa is not None and pb is not None
                    else "")
-            out.append(f"{joint_name(j, a.segments)} net work {wa - wb:+.0f} J ({wa:.0f} J against "
-                       f"{wb:.0f} J){pos}")
+            out.append(f"{joint_name(j, a.segments)} net work {num(wa - wb, '+.0f')} J "
+                       f"({num(wa, '.0f')} J against {num(wb, '.0f')} J){pos}")
     ea, eb = metric_value(a, "E_kin_release_J"), metric_value(b, "E_kin_release_J")
     if ea is not None and eb is not None and abs(ea - eb) >= 1:
-        out.append(f"kinetic energy at release {ea - eb:+.0f} J ({ea:.0f} J against {eb:.0f} J)")
+        out.append(f"kinetic energy at release {num(ea - eb, '+.0f')} J ({ea:.0f} J against "
+                   f"{eb:.0f} J)")
     return out
 
 

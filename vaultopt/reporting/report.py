@@ -120,7 +120,8 @@ ANGLE_TOLERANCE = 0.01   #: rad
 def _interim_limits_check(problem, cols: dict, profile, peak_x=None) -> list[str]:
     """INTERIM limits check of a re-simulated vault against the problem's ``[limits]``: the
     broken limits in words, e.g. ``["wrist torque 525 N m > 500 N m",
-    "positive work 21 % > 20 % of the take-off energy"]``; empty when none is broken.
+    "positive work 21 % > 20 %"]`` (positive work as a share of the take-off energy above
+    ground); empty when none is broken.
 
     A stop-gap for the robustness table, to be replaced by ``vaultopt.solve.limits_check``
     (the complete every-instant check) once that module exists: same inputs (the problem, the
@@ -185,13 +186,12 @@ def _interim_limits_check(problem, cols: dict, profile, peak_x=None) -> list[str
         i = int(np.argmax(excess))
         if excess[i] > LIMIT_TOLERANCE * M0:
             if abs(w[i]) > w0:   # faster than the speed at which the torque capacity is zero
-                add(3, f"{names[jj]} joint speed {num(abs(w[i]), '.1f')} rad/s at {t[i]:.2f} s "
-                       f"> {num(w0, '.0f')} rad/s, where its torque-velocity limit is zero")
+                add(3, f"{names[jj]} speed {num(abs(w[i]), '.1f')} rad/s > {num(w0, '.0f')} "
+                       f"rad/s (torque-velocity limit zero) at {t[i]:.2f} s")
             else:
                 cap = cap_pos[i] if M[i] > 0 else cap_neg[i]
-                add(3, f"{names[jj]} torque {num(abs(M[i]), '.0f')} N m at {t[i]:.2f} s > its "
-                       f"torque-velocity limit {num(cap, '.0f')} N m at "
-                       f"{num(abs(w[i]), '.1f')} rad/s")
+                add(3, f"{names[jj]} torque-velocity {num(abs(M[i]), '.0f')} > "
+                       f"{num(cap, '.0f')} N m ({num(abs(w[i]), '.1f')} rad/s, {t[i]:.2f} s)")
     # angular velocities
     om = lim.omega_max
     rates = [("dphi_radps", "arm rotation rate")]
@@ -210,8 +210,10 @@ def _interim_limits_check(problem, cols: dict, profile, peak_x=None) -> list[str
         E0 = float(cols["E_total_J"][0]) - chain.total_mass * G * GROUND_Y
         frac = W / E0 if E0 > 0 else float("inf")
         if over(frac, lim.work_fraction_max):
+            # "positive work 21 % > 20 %": of the take-off energy above ground (the report's
+            # limits and docs/reports.md say so)
             add(1, f"positive work {num(frac * 100, '.0f')} % > "
-                       f"{num(lim.work_fraction_max * 100, '.0f')} % of the take-off energy")
+                   f"{num(lim.work_fraction_max * 100, '.0f')} %")
     # joint ranges, pole loads, ground, release
     for k in range(2, nj + 1):
         c = f"theta{'' if k == 2 else k}_rad"
@@ -262,11 +264,11 @@ def _interim_limits_check(problem, cols: dict, profile, peak_x=None) -> list[str
         v = float(cols["body_angle_rad"][-1])
         if v < lim.release_body_min - ANGLE_TOLERANCE:
             add(9, f"body angle {num(math.degrees(v), '.0f')}° at release < "
-                       f"{num(math.degrees(lim.release_body_min), '.0f')}° (not inverted)")
+                       f"{num(math.degrees(lim.release_body_min), '.0f')}°")
     if peak_x is not None and math.isfinite(peak_x) and not (
             lim.bar_x_min <= peak_x <= lim.bar_x_max):
-        add(2, f"peak x = {num(peak_x, '+.2f')} m outside the bar zone "
-                   f"{num(lim.bar_x_min, '.2f')} to {num(lim.bar_x_max, '.2f')} m")
+        add(2, f"peak x {num(peak_x, '+.2f')} m outside the bar zone "
+                   f"{num(lim.bar_x_min, '.2f')}..{num(lim.bar_x_max, '.2f')} m")
     # the limits a coach asks about first: torque, work, bar zone
     return [w for _, _, w in sorted(found)]
 
@@ -336,37 +338,46 @@ def _within(c) -> bool:
 
 
 def robustness_sentence(rob: dict | None) -> str:
+    """The robustness table in a few words: what the plan itself breaks, the largest loss among
+    the variations that stay valid within the limits, and how many are valid only by breaking a
+    limit, or not valid at all."""
     if rob is None:
         return "Robustness was not computed (no torque profile or no problem to re-simulate)."
     cases = rob["cases"]
     bad = [c for c in cases if c["outcome"] != "valid"]
     breaking = [c for c in cases if c["outcome"] == "valid" and c.get("limits_broken")]
-    losses = [c for c in cases if c["loss_m"] is not None and _within(c)]
+    within = [c for c in cases if c["loss_m"] is not None and _within(c)]
     parts = []
-    nominal = rob["nominal"]
-    if nominal.get("limits_broken"):
-        parts.append("Re-simulated as planned, the solution itself breaks "
-                     f"{_count(nominal['limits_broken'], 'limit')} of the problem "
-                     f"({nominal['limits_broken'][0]}"
-                     + (", ..." if len(nominal["limits_broken"]) > 1 else "") + ").")
-    if losses:
-        worst = max(losses, key=lambda c: c["loss_m"])
+    nb = rob["nominal"].get("limits_broken") or []
+    if nb:
+        parts.append(f"As planned, the re-simulated vault already breaks "
+                     f"{_count(nb, 'limit')} ({nb[0]}{', ...' if len(nb) > 1 else ''}).")
+    if within:
+        worst = max(within, key=lambda c: c["loss_m"])
         if worst["loss_m"] > 0:
-            parts.append(f"The largest loss among valid variations within the limits is "
-                         f"{num(worst['loss_m'] * 100, '.0f')} cm ({worst['description']}).")
+            parts.append(f"Largest loss among the {len(within)} variations that stay valid "
+                         f"within the limits: {num(worst['loss_m'] * 100, '.0f')} cm "
+                         f"({worst['description']}).")
         else:
-            parts.append("None of the valid variations within the limits loses height.")
+            parts.append(f"None of the {len(within)} variations that stay valid within the "
+                         "limits loses height.")
+    elif cases:
+        parts.append("No variation stays a valid vault within the limits.")
     if breaking:
         higher = [c for c in breaking if c["loss_m"] is not None and c["loss_m"] < -0.005]
-        parts.append(f"{_count(breaking, 'variation')} of {len(cases)} give a valid vault only by "
-                     "breaking a limit of the problem ("
+        parts.append(f"{_count(breaking, 'variation')} of {len(cases)} "
+                     f"{'is' if len(breaking) == 1 else 'are'} valid only by breaking a limit of "
+                     "the problem ("
                      + "; ".join(c["description"] for c in breaking) + ")"
-                     + (": a height above the plan is not a better plan"
+                     + ("; a height above the plan that way is not a better plan"
                         if higher else "") + ".")
     if bad:
-        parts.append(f"{_count(bad, 'variation')} of {len(cases)} do not give a valid vault ("
-                     + "; ".join(f"{c['description']}: {c['outcome'].replace('_', ' ')}"
-                                 for c in bad) + ").")
+        kinds = {}
+        for c in bad:
+            kinds.setdefault(c["outcome"].replace("_", " "), []).append(c["description"])
+        parts.append(f"{_count(bad, 'variation')} of {len(cases)} "
+                     f"{'is' if len(bad) == 1 else 'are'} not a valid vault ("
+                     + "; ".join(f"{k}: {', '.join(v)}" for k, v in kinds.items()) + ").")
     elif not breaking:
         parts.append(f"All {len(cases)} variations remain valid vaults.")
     return " ".join(parts)
@@ -496,13 +507,16 @@ p, ul { margin: 0.6mm 0; } ul { padding-left: 4.5mm; } li { margin: 0.3mm 0; }
 .big { font-size: 15pt; font-weight: bold; }
 .row { display: flex; gap: 4mm; }
 .row > div { flex: 1; min-width: 0; }
-img { max-width: 100%; max-height: 84mm; width: auto; height: auto; display: block;
+img { max-width: 100%; max-height: 76mm; width: auto; height: auto; display: block;
       margin: 0 auto; }
 .figs > div:first-child { flex: 0 0 43%; } .figs > div:last-child { flex: 1; }
 table { border-collapse: collapse; width: 100%; font-size: 7.6pt; }
 th, td { padding: 0.3mm 1.2mm; border-bottom: 0.2mm solid #ddd; text-align: right; }
 th:first-child, td:first-child { text-align: left; }
 .bad { color: #b00; } .ok { color: #060; }
+table.rob td { white-space: nowrap; }
+table.rob td.lim, table.rob th:last-child { text-align: left; font-size: 6.6pt; white-space: normal; }
+ul.cols { columns: 2; column-gap: 5mm; } ul.cols li { break-inside: avoid; }
 .small { font-size: 7.2pt; color: #333; }
 @media print { body { max-width: none; } .noprint { display: none; } }
 """
@@ -514,6 +528,11 @@ def _png_data_uri(fig, dpi=110) -> str:
 
 def _fmt(v, spec, dash="—"):
     return html.escape(num(v, spec, dash=dash))
+
+
+def _with_unit(text: str, unit: str) -> str:
+    """A formatted number with its unit, or the dash alone."""
+    return text if text == "—" else f"{text} {unit}"
 
 
 def _limits_items(run: Run) -> list[str]:
@@ -539,9 +558,9 @@ def _limits_items(run: Run) -> list[str]:
         items.append(f"At take-off the pole is already planted and bent (chord "
                      f"{num(pe['chord_ratio'], '.3f')} of its length): it stores "
                      f"{num(pe['E_pole_J'], '.0f')} J, {num(pe['share'] * 100, '.0f')} % of the "
-                     f"take-off energy ({num(pe['E_takeoff_J'], '.0f')} J above the ground). A real "
-                     "pole is straight when planted: this energy would first have to come out "
-                     "of the run-up.")
+                     f"take-off energy ({num(pe['E_takeoff_J'], '.0f')} J above the ground). "
+                     "A real pole is straight when planted: this energy would first have to "
+                     "come out of the run-up.")
     if run.kind == "optimise":
         items += _optimiser_limits(lim, p)
     items.append(f"A valid vault releases with the body moving towards the mat and peaks over the "
@@ -591,7 +610,8 @@ def _optimiser_limits(lim, p) -> list[str]:
                        "take-off energy")
     try:
         lo, hi = lim.theta_range(0)
-        clauses.append(f"shoulder angle {math.degrees(lo):.0f}° to {math.degrees(hi):.0f}°")
+        clauses.append(f"shoulder angle {num(math.degrees(lo), '.0f')}° to "
+                       f"{num(math.degrees(hi), '.0f')}°")
     except Exception:
         pass
     if clauses:
@@ -656,7 +676,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                  f"<div>Verdict<br><span class='big {'ok' if valid else 'bad'}'>"
                  f"{'valid vault' if valid else e(out_txt)}</span><br>"
                  f"<span class='small'>peak at {_fmt(run.peak_x_m, '+.2f')} m (bar zone "
-                 f"{bz[0]:.2f} to {bz[1]:.2f} m); release {run.release_time_s:.2f} s after "
+                 f"{num(bz[0], '.2f')} to {num(bz[1], '.2f')} m); release "
+                 f"{run.release_time_s:.2f} s after "
                  f"take-off</span>{solver}</div></div>")
     # figures
     parts.append("<div class='row figs'>")
@@ -679,7 +700,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
     else:
         why = next((n for n in notes if "hand-tuned" in n), "no baseline to compare with")
         parts.append(f"<h2>Comparison</h2><p>{e(why)}.</p>")
-    # events + robustness
+    # events + limits assumed
     parts.append("<div class='row'><div>")
     parts.append("<h2>Phases and events</h2><table><tr><th>event</th><th>time</th>"
                  "<th>CoM height</th><th>chord / L</th></tr>")
@@ -689,7 +710,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         ts = ev["time_s"]
         parts.append(f"<tr><td>{names.get(ev['event'], ev['event'])}</td>"
                      f"<td>{'not reached' if ts is None else f'{ts * 1000:.0f} ms'}</td>"
-                     f"<td>{_fmt(ev.get('com_height_m'), '.2f')} m</td>"
+                     f"<td>{_with_unit(_fmt(ev.get('com_height_m'), '.2f'), 'm')}</td>"
                      f"<td>{_fmt(ev.get('chord_ratio'), '.3f')}</td></tr>")
     parts.append("</table>")
     pw = {"bend": "pole bends", "recoil": "pole unbends", "past_vertical": "pole past vertical"}
@@ -697,27 +718,33 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         f"{pw[p]} {a * 1000:.0f}–{b_ * 1000:.0f} ms" for p, a, b_ in intervals)
         + f". Torques and angles every {1000 / rate:.0f} ms: <code>{e(technique_file)}</code>."
         "</p>")
-    parts.append("</div><div>")
+    parts.append("</div><div><h2>Limits assumed</h2><ul class='small'>")
+    parts += [f"<li>{e(s)}</li>" for s in _limits_items(run)]
+    parts.append("</ul></div></div>")
+    # robustness, full width: one line per case, the limits it breaks beside it
     parts.append("<h2>How robust is it?</h2>")
     if rob is not None:
         n = rob["nominal"]
-        parts.append("<table><tr><th>variation (re-simulated)</th><th>height</th>"
-                     "<th>change</th><th>result</th></tr>")
+        parts.append("<table class='rob'><tr><th>variation (re-simulated)</th><th>height</th>"
+                     "<th>change</th><th>result</th><th>limits of the problem (all of them: "
+                     "robustness.csv)</th></tr>")
         for k, c in enumerate([dict(n, description="as planned", loss_m=None)] + rob["cases"]):
             ch = ("" if k == 0 else
                   "—" if c["loss_m"] is None else f"{num(-c['loss_m'] * 100, '+.0f')} cm")
             cls = "ok" if _within(c) else "bad"
-            res = e(c["outcome"].replace("_", " "))
-            broken = c.get("limits_broken") or []
+            broken = c.get("limits_broken")
+            res = c["outcome"].replace("_", " ")
+            if broken and c["outcome"] == "valid":
+                res = "valid, breaks limits"
             if broken:
-                shown = broken[:3]
-                more = (f"; and {len(broken) - 3} more (robustness.csv)"
-                        if len(broken) > 3 else "")
-                res += (f"<br><span class='small bad'>breaks: {e('; '.join(shown))}{e(more)}"
-                        "</span>")
+                more = f"; +{len(broken) - 2} more" if len(broken) > 2 else ""
+                lim_txt = f"<span class='bad'>breaks: {e('; '.join(broken[:2]))}{e(more)}</span>"
+            else:
+                lim_txt = "kept" if broken is not None else "not checked"
             parts.append(f"<tr><td>{e(c['description'])}</td>"
-                         f"<td>{_fmt(c['peak_height_m'], '.2f')} m</td><td>{ch}</td>"
-                         f"<td class='{cls}'>{res}</td></tr>")
+                         f"<td>{_with_unit(_fmt(c['peak_height_m'], '.2f'), 'm')}</td>"
+                         f"<td>{ch}</td><td class='{cls}'>{e(res)}</td>"
+                         f"<td class='lim'>{lim_txt}</td></tr>")
         parts.append("</table>")
         stated = n.get("stated_peak_height_m")
         extra = ""
@@ -728,13 +755,10 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         parts.append(f"<p class='small'>{e(robustness_sentence(rob))}{e(extra)}</p>")
     else:
         parts.append(f"<p>{e(robustness_sentence(rob))}</p>")
-    parts.append("</div></div>")
-    # assumptions
-    parts.append("<div class='row'><div><h2>Limits assumed</h2><ul class='small'>")
-    parts += [f"<li>{e(s)}</li>" for s in _limits_items(run)]
-    parts.append("</ul></div><div><h2>What the model leaves out</h2><ul class='small'>")
+    # simplifications, two columns
+    parts.append("<h2>What the model leaves out</h2><ul class='small cols'>")
     parts += [f"<li>{e(s)}</li>" for s in SIMPLIFICATIONS]
-    parts.append("</ul></div></div>")
+    parts.append("</ul>")
     other_notes = [n for n in notes if "hand-tuned" not in n or baselines]
     if other_notes:
         parts.append("<p class='small'>Notes: " + e("; ".join(other_notes)) + "</p>")
