@@ -115,8 +115,9 @@ def test_table_holds_the_numbers_of_each_run(runs):
     ph = rows["peak CoM height above ground"]
     assert ph[2:] == [f"{alt.peak_height_m:.3f}", f"{hand.peak_height_m:.3f}",
                       f"{alt.peak_height_m - hand.peak_height_m:+.3f}"]
-    assert rows["decathlon points"][2:4] == [str(alt.decathlon_points),
-                                            str(hand.decathlon_points)]
+    # the hand result is thrown back: no decathlon points (not 0)
+    assert hand.decathlon_points is None
+    assert rows["decathlon points"][2:] == [str(alt.decathlon_points), "—", "—"]
     assert rows["peak in the bar zone"][2:4] == ["yes", "no"]
     for key in ("release time", "minimum chord / L", "largest pole bending moment",
                 "shoulder net work W2", "shoulder positive work", "shoulder peak power",
@@ -138,7 +139,8 @@ def test_differences_are_stated_in_words(runs):
     assert any(f"alt releases {dt_ms} ms later" in s for s in words), words
     dh = round((alt.peak_height_m - hand.peak_height_m) * 100)
     assert any(f"alt peaks {dh} cm higher than hand" in s for s in words)
-    assert any("peak shoulder torque +300 N m at 0.60 s" in s for s in words)
+    assert ("peak shoulder torque 300 N m swinging the body up at 0.60 s (hand: none)"
+            in words), words
     assert any("hand is not a valid vault" in s for s in words)
     back = cmp.differences(hand, alt)
     assert any(f"hand releases {dt_ms} ms earlier" in s for s in back)

@@ -20,9 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from vaultopt.model.takeoff import speed_angle
 from vaultopt.results import store as res_io
 from vaultopt.reporting import figures as fg
 from vaultopt.reporting.runs import Run, joint_name
+from vaultopt.reporting.text import num, senses, torque_sense, torque_words
 
 # ============================================================================ the table
 @dataclass(frozen=True)
@@ -39,6 +41,12 @@ def _metrics(n_joints: int = 2) -> list[Metric]:
          Metric("decathlon_points", "decathlon points", "", "int"),
          Metric("peak_x_m", "peak x (bar zone -0.80 .. 0)", "m", "+.3f"),
          Metric("in_bar_zone", "peak in the bar zone", "", "bool"),
+         Metric("pole_stiffness_Nm2", "pole stiffness", "N m²", ".0f"),
+         Metric("pole_length_m", "pole length", "m", ".3f"),
+         Metric("pole_axial_stiffness_N", "pole axial stiffness", "N", ".0f"),
+         Metric("takeoff_speed_mps", "take-off speed", "m/s", ".2f"),
+         Metric("takeoff_angle_deg", "take-off angle", "deg", ".1f"),
+         Metric("takeoff_x_m", "take-off x of the arms' CoM", "m", ".3f"),
          Metric("release_time_s", "release time", "s", ".3f"),
          Metric("min_chord_ratio", "minimum chord / L", "", ".3f"),
          Metric("max_bend_time_s", "time of maximum pole bend", "s", ".3f"),
@@ -74,6 +82,14 @@ def metric_value(run: Run, key: str):
         return run.release_time_s
     if key == "peak_x_m":
         return run.peak_x_m
+    if key.startswith("pole_"):
+        pp = run.pole_properties
+        if pp is None:
+            return None
+        return {"pole_stiffness_Nm2": pp.stiffness, "pole_length_m": pp.length,
+                "pole_axial_stiffness_N": pp.axial_stiffness}[key]
+    if key.startswith("takeoff_"):
+        return takeoff(run).get(key)
     if key == "max_bend_time_s":
         return float(run.t[int(np.argmin(run.col("chord_ratio")))]) if run.has(
             "chord_ratio") else None
@@ -89,6 +105,20 @@ def metric_value(run: Run, key: str):
     return run.get(key)
 
 
+def takeoff(run: Run) -> dict:
+    """Take-off of a run from its first trajectory row (an optimiser may have changed it):
+    speed (m/s) and angle above the horizontal (deg) of the arms' CoM velocity
+    (``model.takeoff.speed_angle``), and the arms' CoM x (m). Empty if unknown."""
+    try:
+        x0 = np.asarray(run.initial_state(), float)
+    except (AttributeError, TypeError, KeyError):
+        return {}
+    nq = len(x0) // 2
+    speed, angle = speed_angle(float(x0[nq]), float(x0[nq + 1]))
+    return {"takeoff_speed_mps": float(speed), "takeoff_angle_deg": math.degrees(float(angle)),
+            "takeoff_x_m": float(x0[0])}
+
+
 def format_value(v, fmt: str) -> str:
     if v is None:
         return "—"
@@ -98,13 +128,7 @@ def format_value(v, fmt: str) -> str:
         return "yes" if v else "no"
     if fmt == "int":
         return str(int(v))
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return str(v)
-    if not math.isfinite(f):
-        return "—"
-    return format(f, fmt)
+    return num(v, fmt)
 
 
 def _diff_fmt(fmt: str) -> str:
@@ -129,7 +153,7 @@ def comparison_table(runs: list[Run]) -> dict:
         values[m.key] = vals
         name = m.name
         if m.key == "peak_x_m":
-            name = f"peak x (bar zone {bz[0]:.2f} .. {bz[1]:.2f})"
+            name = f"peak x (bar zone {num(bz[0], '.2f')} .. {num(bz[1], '.2f')})"
         row = [name, m.unit] + [format_value(v, m.fmt) for v in vals]
         for v in vals[1:]:
             if m.fmt in ("str", "bool") or v is None or vals[0] is None:
@@ -191,48 +215,131 @@ def _ms(dt: float) -> str:
     return f"{abs(dt) * 1000:.0f} ms"
 
 
+def _longest_run(mask, key):
+    """(start, end) indices of the longest stretch where ``mask`` holds and ``key`` keeps its
+    value, or None."""
+    best, start = None, None
+    for i in range(len(mask) + 1):
+        if i < len(mask) and mask[i] and (start is None or key[i] == key[start]):
+            start = i if start is None else start
+            continue
+        if start is not None and (best is None or i - 1 - start > best[1] - best[0]):
+            best = (start, i - 1)
+        start = i if i < len(mask) and mask[i] else None
+    return best
+
+
 def _torque_sentences(a: Run, b: Run, j: int) -> list[str]:
+    """Torque M<j> of ``a`` against ``b``: sizes |M| compared ("larger", "smaller"), directions
+    stated separately in words (reporting.text.torque_sense: the sign conventions of
+    docs/model.md)."""
     key = f"M{j}_Nm"
     if not (a.has(key) and b.has(key)):
         return []
     nm = joint_name(j, a.segments)
+    A, B = a.label, b.label
     out = []
     ta, tb = a.t, b.t
     Ma, Mb = a.col(key), b.col(key)
     ia, ib = int(np.argmax(np.abs(Ma))), int(np.argmax(np.abs(Mb)))
     pa, pb = float(Ma[ia]), float(Mb[ib])
     if abs(pb) < 1.0 and abs(pa) >= 1.0:
-        out.append(f"peak {nm} torque {pa:+.0f} N m at {ta[ia]:.2f} s ({b.label}: none)")
-    elif abs(pa - pb) >= 1.0 or (abs(pa) >= 1.0 and abs(ta[ia] - tb[ib]) >= 0.005):
+        out.append(f"peak {nm} torque {torque_words(j, pa)} at {ta[ia]:.2f} s ({B}: none)")
+    elif abs(pa) < 1.0 and abs(pb) >= 1.0:
+        out.append(f"no {nm} torque ({B}: peak {torque_words(j, pb)} at {tb[ib]:.2f} s)")
+    elif (abs(abs(pa) - abs(pb)) >= 1.0 or (pa > 0) != (pb > 0)
+          or (abs(pa) >= 1.0 and abs(ta[ia] - tb[ib]) >= 0.005)):
         dt = float(ta[ia] - tb[ib])
         when = (f", {_ms(dt)} {'later' if dt > 0 else 'earlier'}" if abs(dt) >= 0.005
                 else ", at the same time")
-        out.append(f"peak {nm} torque {pa - pb:+.0f} N m at {ta[ia]:.2f} s "
-                   f"({pa:+.0f} N m against {pb:+.0f} N m at {tb[ib]:.2f} s{when})")
+        dsize = abs(pa) - abs(pb)
+        size = (f"{abs(dsize):.0f} N m {'larger' if dsize > 0 else 'smaller'}"
+                if abs(dsize) >= 0.5 else "as large")
+        out.append(f"peak {nm} torque {size} ({torque_words(j, pa)} at {ta[ia]:.2f} s against "
+                   f"{torque_words(j, pb)} at {tb[ib]:.2f} s{when})")
     t = _common_grid(a, b)
-    d = np.interp(t, ta, Ma) - np.interp(t, tb, Mb)
+    xa, xb = np.interp(t, ta, Ma), np.interp(t, tb, Mb)
+    d = xa - xb
     k = int(np.argmax(np.abs(d)))
-    if abs(d[k]) >= 1.0 and abs(d[k] - (pa - pb)) > 1.0:
-        out.append(f"largest {nm}-torque difference {d[k]:+.0f} N m at {t[k]:.2f} s")
-    # where the difference is large: the longest interval with |dM| > 25 % of its largest value
-    if abs(d[k]) >= 10.0:
-        big = np.abs(d) >= 0.25 * abs(d[k])
-        sgn = np.sign(d)
-        runs_, start = [], None
-        for i in range(t.size):
-            if big[i] and (start is None or sgn[i] == sgn[start]):
-                start = i if start is None else start
-            else:
-                if start is not None:
-                    runs_.append((start, i - 1))
-                start = i if big[i] else None
-        if start is not None:
-            runs_.append((start, t.size - 1))
-        s0, s1 = max(runs_, key=lambda r: r[1] - r[0])
-        if t[s1] - t[s0] >= 0.05:
-            mean = float(np.mean(d[s0:s1 + 1]))
-            out.append(f"{nm} torque {'higher' if mean > 0 else 'lower'} by {abs(mean):.0f} N m "
-                       f"on average from {t[s0]:.2f} s to {t[s1]:.2f} s")
+    at_peaks = abs(t[k] - ta[ia]) < 0.005 and abs(t[k] - tb[ib]) < 0.005
+    if abs(d[k]) >= 1.0 and not at_peaks:
+        out.append(f"largest {nm}-torque difference {abs(d[k]):.0f} N m at {t[k]:.2f} s "
+                   f"({torque_words(j, xa[k])} against {torque_words(j, xb[k])})")
+    # where the sizes differ most: the longest stretch with ||Ma| - |Mb|| > 25 % of its
+    # largest value, one sign
+    ds = np.abs(xa) - np.abs(xb)
+    kd = int(np.argmax(np.abs(ds)))
+    if abs(ds[kd]) >= 10.0:
+        r = _longest_run(np.abs(ds) >= 0.25 * abs(ds[kd]), np.sign(ds))
+        if r is not None and t[r[1]] - t[r[0]] >= 0.05:
+            s0, s1 = r
+            sa, sb = xa[s0:s1 + 1], xb[s0:s1 + 1]
+            ma, mb = float(np.mean(np.abs(sa))), float(np.mean(np.abs(sb)))
+            out.append(f"{nm} torque {'larger' if ma > mb else 'smaller'} from {t[s0]:.2f} s "
+                       f"to {t[s1]:.2f} s: {ma:.0f} N m against {mb:.0f} N m on average "
+                       f"({senses(j, sa, sb, B)})")
+    # where they act in opposite senses (both at least 50 N m) for 50 ms or more
+    opp = (np.sign(xa) != np.sign(xb)) & (np.abs(xa) >= 50.0) & (np.abs(xb) >= 50.0)
+    r = _longest_run(opp, np.sign(xa))
+    if r is not None and t[r[1]] - t[r[0]] >= 0.05:
+        s0, s1 = r
+        out.append(f"{nm} torques in opposite senses from {t[s0]:.2f} s to {t[s1]:.2f} s "
+                   f"({A}: {torque_sense(j, xa[s0])}, {B}: {torque_sense(j, xb[s0])})")
+    return out
+
+
+def setup_change(a: Run, b: Run) -> dict:
+    """How the pole and the take-off of ``a`` differ from ``b`` (an optimiser with a free pole,
+    speed or angle changes them): dict with ``pole`` (words such as "11.5 cm shorter",
+    "3.7 % stiffer", and both poles), ``speed`` (both take-off speeds and angles) and ``x``
+    (the take-off x difference, m) when they differ; empty when they are the same."""
+    out = {}
+    pa, pb = a.pole_properties, b.pole_properties
+    if pa is not None and pb is not None:
+        dl, dB = pa.length - pb.length, pa.stiffness - pb.stiffness
+        words = []
+        if abs(dl) >= 0.0005:
+            words.append(f"{abs(dl) * 100:.1f} cm {'longer' if dl > 0 else 'shorter'}")
+        if abs(dB) >= 0.5:
+            words.append(f"{abs(dB) / pb.stiffness * 100:.1f} % "
+                         f"{'stiffer' if dB > 0 else 'softer'}")
+        if words:
+            out["pole"] = dict(words=" and ".join(words), a=pa, b=pb)
+    ta, tb = takeoff(a), takeoff(b)
+    if ta and tb:
+        ds = ta["takeoff_speed_mps"] - tb["takeoff_speed_mps"]
+        dg = ta["takeoff_angle_deg"] - tb["takeoff_angle_deg"]
+        if abs(ds) >= 0.005 or abs(dg) >= 0.05:
+            out["speed"] = dict(a=ta, b=tb)
+        dx = ta["takeoff_x_m"] - tb["takeoff_x_m"]
+        if abs(dx) >= 0.005:
+            out["x"] = dict(dx=dx, a=ta["takeoff_x_m"], b=tb["takeoff_x_m"])
+    return out
+
+
+def _takeoff_words(t) -> str:
+    return (f"{t['takeoff_speed_mps']:.2f} m/s, {num(t['takeoff_angle_deg'], '.1f')}° above "
+            "the horizontal")
+
+
+def setup_differences(a: Run, b: Run) -> list[str]:
+    """The pole and the take-off of ``a`` against ``b`` in sentences, when they differ."""
+    ch, A, B = setup_change(a, b), a.label, b.label
+    out = []
+    if "pole" in ch:
+        p = ch["pole"]
+        out.append(f"{A}'s pole is {p['words']}: {p['a'].length:.3f} m long, stiffness "
+                   f"{p['a'].stiffness:.0f} N m² ({B}: {p['b'].length:.3f} m, "
+                   f"{p['b'].stiffness:.0f} N m²)")
+    if "speed" in ch:
+        tb = ch["speed"]["b"]
+        out.append(f"{A} takes off at {_takeoff_words(ch['speed']['a'])} ({B}: "
+                   f"{tb['takeoff_speed_mps']:.2f} m/s, {num(tb['takeoff_angle_deg'], '.1f')}°)")
+    if "x" in ch:
+        x = ch["x"]
+        out.append(f"{A} takes off {abs(x['dx']) * 100:.0f} cm "
+                   f"{'closer to' if x['dx'] < 0 else 'further from'} the box (arms' CoM at "
+                   f"x = {x['a']:.2f} m against {x['b']:.2f} m)")
     return out
 
 
@@ -249,17 +356,17 @@ def differences(a: Run, b: Run) -> list[str]:
                    f"{B} ({ha:.2f} m against {hb:.2f} m{pts})")
     elif math.isfinite(ha) != math.isfinite(hb):
         out.append(f"only {A if math.isfinite(ha) else B} releases the pole")
-    if a.outcome != b.outcome:
-        for r in (a, b):
-            if not r.valid:
-                why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
-                out.append(f"{r.label} is not a valid vault: {why}")
+    for r in (a, b):
+        if not r.valid:
+            why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
+            out.append(f"{r.label} is not a valid vault: {why} (no decathlon points)")
     xa, xb = a.peak_x_m, b.peak_x_m
     if xa is not None and xb is not None and abs(xa - xb) >= 0.01:
         dx = xa - xb
         out.append(f"{A}'s peak lies {abs(dx) * 100:.0f} cm "
                    f"{'further towards the mat' if dx < 0 else 'further back towards the runway'}"
-                   f" (x = {xa:+.2f} m against {xb:+.2f} m)")
+                   f" (x = {num(xa, '+.2f')} m against {num(xb, '+.2f')} m)")
+    out += setup_differences(a, b)
     dt = a.release_time_s - b.release_time_s
     if abs(dt) >= 0.0005:
         out.append(f"{A} releases {_ms(dt)} {'later' if dt > 0 else 'earlier'} "
@@ -273,7 +380,7 @@ def differences(a: Run, b: Run) -> list[str]:
                    f"{ca:.3f} L at {tba:.2f} s against {cb:.3f} L at {tbb:.2f} s")
     ma, mb = metric_value(a, "max_bending_moment_Nm"), metric_value(b, "max_bending_moment_Nm")
     if ma is not None and mb is not None and abs(ma - mb) >= 1:
-        out.append(f"largest pole bending moment {ma - mb:+.0f} N m "
+        out.append(f"largest pole bending moment {num(ma - mb, '+.0f')} N m "
                    f"({ma:.0f} against {mb:.0f} N m)")
     for j in range(1, min(a.n_joints, b.n_joints) + 1):
         out += _torque_sentences(a, b, j)
@@ -282,13 +389,15 @@ def differences(a: Run, b: Run) -> list[str]:
         if wa is not None and wb is not None and (abs(wa - wb) >= 1 or
                                                   (pa is not None and pb is not None
                                                    and abs(pa - pb) >= 1)):
-            pos = (f", positive work {pa - pb:+.0f} J" if pa is not None and pb is not None
+            pos = (f", positive work {num(pa - pb, '+.0f')} J"
+                   if pa is not None and pb is not None
                    else "")
-            out.append(f"{joint_name(j, a.segments)} net work {wa - wb:+.0f} J ({wa:.0f} J against "
-                       f"{wb:.0f} J){pos}")
+            out.append(f"{joint_name(j, a.segments)} net work {num(wa - wb, '+.0f')} J "
+                       f"({num(wa, '.0f')} J against {num(wb, '.0f')} J){pos}")
     ea, eb = metric_value(a, "E_kin_release_J"), metric_value(b, "E_kin_release_J")
     if ea is not None and eb is not None and abs(ea - eb) >= 1:
-        out.append(f"kinetic energy at release {ea - eb:+.0f} J ({ea:.0f} J against {eb:.0f} J)")
+        out.append(f"kinetic energy at release {num(ea - eb, '+.0f')} J ({ea:.0f} J against "
+                   f"{eb:.0f} J)")
     return out
 
 

@@ -30,6 +30,7 @@ from vaultopt.reporting import figures as fg
 from vaultopt.reporting import report as rp
 from vaultopt.reporting.phases import phase_events, phase_of
 from vaultopt.reporting.runs import Run
+from vaultopt.reporting.text import num
 
 DEFAULT_RATE = 100.0  #: Hz
 
@@ -113,8 +114,7 @@ def columns_csv(cols: dict, comments=()) -> str:
             if isinstance(v, str) or v is None:
                 row.append("" if v is None else v)
             else:
-                f = float(v)
-                row.append(f"{f:.{fmts[n]}f}" if math.isfinite(f) else "")
+                row.append(num(v, f".{fmts[n]}f", dash=""))
         w.writerow(row)
     return buf.getvalue()
 
@@ -147,7 +147,7 @@ def events_csv(run: Run, events=None) -> str:
             elif isinstance(v, str):
                 row.append(v)
             else:
-                row.append(f"{float(v):.{_decimals(n)}f}")
+                row.append(num(v, f".{_decimals(n)}f", dash=""))
         w.writerow(row)
     return buf.getvalue()
 
@@ -208,9 +208,13 @@ def export_files(runs: list[Run], rate: float = DEFAULT_RATE, robustness: bool =
                     "technique_csv": f"{names[r.label]}_technique.csv",
                     "events_csv": f"{names[r.label]}_events.csv",
                     "peak_height_m": r.peak_height_m, "decathlon_points": r.decathlon_points,
+                    "decathlon_points_reason": r.decathlon_points_reason,
                     "events": per_run[r.label]} for r in runs],
         "compared_against": [{"label": o.label, "kind": o.kind, "source": o.source,
-                              "peak_height_m": o.peak_height_m} for o in others],
+                              "peak_height_m": o.peak_height_m, "outcome": o.outcome,
+                              "decathlon_points": o.decathlon_points,
+                              "decathlon_points_reason": o.decathlon_points_reason}
+                             for o in others],
         "robustness": rob, "notes": notes})
     return files
 

@@ -21,10 +21,14 @@ import time
 import numpy as np
 
 from vaultopt._version import __version__
+from vaultopt.model.athlete import Chain
+from vaultopt.model.constants import G, GROUND_Y
 from vaultopt.model.torques import TorqueProfile
+from vaultopt.reporting.compare import setup_change
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
+from vaultopt.reporting.text import dominant_sense, num, senses, torque_words
 from vaultopt.solve.workflows import simulate_problem
 
 COACH_JOINT = {1: "wrists (turning the pole top)", 2: "shoulders (angle between arms and body)"}
@@ -106,6 +110,169 @@ def robustness_cases(profile, scale: float = SCALE, shift: float = SHIFT) -> lis
     return cases
 
 
+#: a bound counts as broken when exceeded by more than this fraction of its size (angles: by
+#: more than ANGLE_TOLERANCE): the re-simulation differs slightly from the optimiser's
+#: discretisation, and a plan that sits on a bound must not be flagged for rounding
+LIMIT_TOLERANCE = 0.01
+ANGLE_TOLERANCE = 0.01   #: rad
+
+
+def _interim_limits_check(problem, cols: dict, profile, peak_x=None) -> list[str]:
+    """INTERIM limits check of a re-simulated vault against the problem's ``[limits]``: the
+    broken limits in words, e.g. ``["wrist torque 525 N m > 500 N m",
+    "positive work 21 % > 20 %"]`` (positive work as a share of the take-off energy above
+    ground); empty when none is broken.
+
+    A stop-gap for the robustness table, to be replaced by ``vaultopt.solve.limits_check``
+    (the complete every-instant check) once that module exists: same inputs (the problem, the
+    simulated columns, the torque profile), same result (the broken limits). Checked here:
+
+    * torque bounds |M_k| <= M_k_max at the profile's knots in [0, release] (the profile is
+      linear between knots, so its extremes are there), and the torque rate |dM_k/dt| <=
+      dM_k_max between them;
+    * the torque-velocity (Hill) limit M_k <= M_k_max (1 - w/w0), -M_k <= M_k_max (1 + w/w0)
+      at every stored sample (w: dβ/dt at the wrist, dθ/dt at the shoulder), as the
+      collocation's ``_joint_limits``;
+    * omega_max on the arm, shoulder and wrist angular velocities at every sample;
+    * positive work W1+ + W2+ over the take-off energy above ground (E_total at t = 0 minus
+      total mass × g × 0.20 m) <= work_fraction_max;
+    * the shoulder-angle and wrist-angle ranges, the pole's bending moment and normal force,
+      the ground clearance, the release conditions, and the bar zone (peak x, exactly).
+    """
+    lim = problem.limits
+    chain = Chain(problem.athlete.segments)
+    names = list(chain.joint_names)
+    nj = len(names)
+    t = np.asarray(cols["time_s"], float)
+    T = float(t[-1])
+    found = []
+
+    def add(priority, words):
+        found.append((priority, len(found), words))
+
+    def over(value, bound, tol=None):
+        tol = LIMIT_TOLERANCE * abs(bound) if tol is None else tol
+        return value > bound + tol
+
+    # torque bounds at the knots, torque rates between them
+    if profile is not None:
+        tk = np.asarray(profile.time, float)
+        tk = np.concatenate([[0.0], tk[(tk > 0.0) & (tk < T)], [T]])
+        Mk = np.atleast_2d(profile.value(tk))
+        for jj in range(min(nj, Mk.shape[1])):
+            m = np.abs(Mk[:, jj])
+            i = int(np.argmax(m))
+            if over(m[i], lim.M_max[jj]):
+                add(0, f"{names[jj]} torque {num(m[i], '.0f')} N m > "
+                           f"{num(lim.M_max[jj], '.0f')} N m")
+            dt = np.diff(tk)
+            ok = dt > 1e-12
+            if ok.any():
+                rate = np.abs(np.diff(Mk[:, jj])[ok] / dt[ok])
+                r = float(np.max(rate))
+                if over(r, lim.dM_max[jj]):
+                    add(5, f"{names[jj]} torque rate {num(r, '.0f')} N m/s > "
+                               f"{num(lim.dM_max[jj], '.0f')} N m/s")
+    # torque-velocity at every sample
+    speed_cols = ["dbeta_radps", "dtheta_radps"] + [f"dtheta{k}_radps" for k in range(3, nj + 1)]
+    for jj in range(nj):
+        mc, wc = f"M{jj + 1}_Nm", speed_cols[jj]
+        if mc not in cols or wc not in cols:
+            continue
+        M, w = np.asarray(cols[mc], float), np.asarray(cols[wc], float)
+        M0, w0 = lim.M_max[jj], lim.M_omega0[jj]
+        cap_pos, cap_neg = M0 * (1 - w / w0), M0 * (1 + w / w0)
+        excess = np.maximum(M - cap_pos, -M - cap_neg)
+        i = int(np.argmax(excess))
+        if excess[i] > LIMIT_TOLERANCE * M0:
+            if abs(w[i]) > w0:   # faster than the speed at which the torque capacity is zero
+                add(3, f"{names[jj]} speed {num(abs(w[i]), '.1f')} rad/s > {num(w0, '.0f')} "
+                       f"rad/s (torque-velocity limit zero) at {t[i]:.2f} s")
+            else:
+                cap = cap_pos[i] if M[i] > 0 else cap_neg[i]
+                add(3, f"{names[jj]} torque-velocity {num(abs(M[i]), '.0f')} > "
+                       f"{num(cap, '.0f')} N m ({num(abs(w[i]), '.1f')} rad/s, {t[i]:.2f} s)")
+    # angular velocities
+    om = lim.omega_max
+    rates = [("dphi_radps", "arm rotation rate")]
+    rates += [(f"dtheta{'' if k == 2 else k}_radps", f"{names[k - 1]} angular velocity")
+              for k in range(2, nj + 1)]
+    rates.append(("dbeta_radps", "wrist angular velocity"))
+    for c, words in rates:
+        if c in cols:
+            v = float(np.max(np.abs(cols[c])))
+            if over(v, om):
+                add(4, f"{words} {num(v, '.1f')} rad/s > {num(om, '.1f')} rad/s")
+    # positive work against the take-off energy above ground
+    wpos = [f"W{k}_pos_J" for k in range(1, nj + 1)]
+    if "E_total_J" in cols and all(c in cols for c in wpos):
+        W = sum(float(cols[c][-1]) for c in wpos)
+        E0 = float(cols["E_total_J"][0]) - chain.total_mass * G * GROUND_Y
+        frac = W / E0 if E0 > 0 else float("inf")
+        if over(frac, lim.work_fraction_max):
+            # "positive work 21 % > 20 %": of the take-off energy above ground (the report's
+            # limits and docs/reports.md say so)
+            add(1, f"positive work {num(frac * 100, '.0f')} % > "
+                   f"{num(lim.work_fraction_max * 100, '.0f')} %")
+    # joint ranges, pole loads, ground, release
+    for k in range(2, nj + 1):
+        c = f"theta{'' if k == 2 else k}_rad"
+        if c in cols:
+            lo, hi = lim.theta_range(k - 2)
+            th = np.asarray(cols[c], float)
+            if th.max() > hi + ANGLE_TOLERANCE or th.min() < lo - ANGLE_TOLERANCE:
+                v, b, rel = ((th.max(), hi, ">") if th.max() > hi + ANGLE_TOLERANCE
+                             else (th.min(), lo, "<"))
+                add(6, f"{names[k - 1]} angle {num(math.degrees(v), '.0f')}° {rel} "
+                           f"{num(math.degrees(b), '.0f')}°")
+    if "beta_rad" in cols:
+        db = np.asarray(cols["beta_rad"], float) - float(cols["beta_rad"][0])
+        if db.max() > lim.beta_max + ANGLE_TOLERANCE or db.min() < lim.beta_min - ANGLE_TOLERANCE:
+            v = db.max() if db.max() - lim.beta_max > lim.beta_min - db.min() else db.min()
+            add(6, f"wrist angle change {num(math.degrees(v), '+.0f')}° outside "
+                       f"{num(math.degrees(lim.beta_min), '+.0f')}° to "
+                       f"{num(math.degrees(lim.beta_max), '+.0f')}°")
+    if "max_bending_Nm" in cols:
+        v = float(np.max(cols["max_bending_Nm"]))
+        if over(v, lim.pole_moment_max):
+            add(7, f"pole bending moment {num(v, '.0f')} N m > "
+                       f"{num(lim.pole_moment_max, '.0f')} N m")
+    if "Rn_N" in cols:
+        rn_ = np.asarray(cols["Rn_N"], float)
+        if over(float(rn_.max()), lim.pole_force_max):
+            add(7, f"pole normal force {num(rn_.max(), '.0f')} N > "
+                       f"{num(lim.pole_force_max, '.0f')} N")
+        if float(rn_.min()) < lim.Rn_min - LIMIT_TOLERANCE * max(lim.Rn_min, 1.0):
+            add(7, f"pole normal force {num(rn_.min(), '.0f')} N < "
+                       f"{num(lim.Rn_min, '.0f')} N (the pole unloads)")
+    if "lowest_y_m" in cols:
+        low = float(np.min(cols["lowest_y_m"])) - GROUND_Y
+        if low < lim.ground_clearance - 0.005:
+            add(8, f"lowest body point {num(low, '.2f')} m above the ground < "
+                       f"{num(lim.ground_clearance, '.2f')} m")
+    if "pole_angle_rad" in cols:
+        v = abs(float(cols["pole_angle_rad"][-1]) - math.pi / 2)
+        if v > lim.release_pole_angle_max + ANGLE_TOLERANCE:
+            add(9, f"pole {num(math.degrees(v), '.0f')}° from vertical at release > "
+                       f"{num(math.degrees(lim.release_pole_angle_max), '.0f')}°")
+    if "phi_rad" in cols:
+        v = abs(float(cols["phi_rad"][-1]))
+        if v > lim.release_phi_max + ANGLE_TOLERANCE:
+            add(9, f"arm angle {num(math.degrees(v), '.0f')}° at release > "
+                       f"{num(math.degrees(lim.release_phi_max), '.0f')}°")
+    if "body_angle_rad" in cols:
+        v = float(cols["body_angle_rad"][-1])
+        if v < lim.release_body_min - ANGLE_TOLERANCE:
+            add(9, f"body angle {num(math.degrees(v), '.0f')}° at release < "
+                       f"{num(math.degrees(lim.release_body_min), '.0f')}°")
+    if peak_x is not None and math.isfinite(peak_x) and not (
+            lim.bar_x_min <= peak_x <= lim.bar_x_max):
+        add(2, f"peak x {num(peak_x, '+.2f')} m outside the bar zone "
+                   f"{num(lim.bar_x_min, '.2f')}..{num(lim.bar_x_max, '.2f')} m")
+    # the limits a coach asks about first: torque, work, bar zone
+    return [w for _, _, w in sorted(found)]
+
+
 def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | None:
     """Re-simulate the solution with perturbed torques: dict(nominal=..., cases=[...]) with
     heights (m), losses (m, positive = lower) and outcomes; None if it cannot be re-simulated."""
@@ -120,9 +287,10 @@ def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | N
     def sim(p):
         s = simulate_problem(run.problem, torques=p, pole=pole, x0=x0, t_max=t_max)
         h = s.summary.get("peak_height_m", float("nan"))
+        px = s.summary.get("peak_x_m") if s.released else None
         return dict(peak_height_m=float(h) if s.released else None, outcome=s.outcome,
-                    reason=s.reason, release_time_s=float(s.release_time),
-                    peak_x_m=s.summary.get("peak_x_m") if s.released else None)
+                    reason=s.reason, release_time_s=float(s.release_time), peak_x_m=px,
+                    limits_broken=_interim_limits_check(run.problem, s.columns, p, px))
 
     nominal = sim(prof)
     nominal["stated_peak_height_m"] = run.peak_height_m
@@ -141,45 +309,131 @@ def robustness_csv(rob: dict | None) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(["case", "description", "peak_height_m", "height_loss_m", "release_time_s",
-                "outcome"])
+                "outcome", "limits_broken"])
     if rob is None:
         return buf.getvalue()
     n = rob["nominal"]
 
     def f(v, d=3):
-        return "" if v is None else f"{v:.{d}f}"
+        return num(v, f".{d}f", dash="")
     w.writerow(["nominal", "re-simulated as given", f(n["peak_height_m"]), f(0.0),
-                f(n["release_time_s"]), n["outcome"]])
+                f(n["release_time_s"]), n["outcome"], limits_text(n)])
     for c in rob["cases"]:
         w.writerow([c["case"], c["description"], f(c["peak_height_m"]), f(c["loss_m"]),
-                    f(c["release_time_s"]), c["outcome"]])
+                    f(c["release_time_s"]), c["outcome"], limits_text(c)])
     return buf.getvalue()
 
 
+def limits_text(case: dict) -> str:
+    """The broken limits of a robustness case in words ("none" when it keeps every limit
+    checked; "not checked" for a case computed without the check)."""
+    lb = case.get("limits_broken")
+    if lb is None:
+        return "not checked"
+    return "; ".join(lb) if lb else "none"
+
+
+def _within(c) -> bool:
+    return c["outcome"] == "valid" and not c.get("limits_broken")
+
+
 def robustness_sentence(rob: dict | None) -> str:
+    """The robustness table in a few words: what the plan itself breaks, the largest loss among
+    the variations that stay valid within the limits, and how many are valid only by breaking a
+    limit, or not valid at all."""
     if rob is None:
         return "Robustness was not computed (no torque profile or no problem to re-simulate)."
     cases = rob["cases"]
     bad = [c for c in cases if c["outcome"] != "valid"]
-    losses = [c for c in cases if c["loss_m"] is not None and c["outcome"] == "valid"]
+    breaking = [c for c in cases if c["outcome"] == "valid" and c.get("limits_broken")]
+    within = [c for c in cases if c["loss_m"] is not None and _within(c)]
     parts = []
-    if losses:
-        worst = max(losses, key=lambda c: c["loss_m"])
+    nb = rob["nominal"].get("limits_broken") or []
+    if nb:
+        parts.append(f"As planned, the re-simulated vault already breaks "
+                     f"{_count(nb, 'limit')} ({nb[0]}{', ...' if len(nb) > 1 else ''}).")
+    if within:
+        worst = max(within, key=lambda c: c["loss_m"])
         if worst["loss_m"] > 0:
-            parts.append(f"The largest loss among valid variations is "
-                         f"{worst['loss_m'] * 100:.0f} cm ({worst['description']}).")
+            parts.append(f"Largest loss among the {len(within)} variations that stay valid "
+                         f"within the limits: {num(worst['loss_m'] * 100, '.0f')} cm "
+                         f"({worst['description']}).")
         else:
-            parts.append("None of the valid variations loses height.")
+            parts.append(f"None of the {len(within)} variations that stay valid within the "
+                         "limits loses height.")
+    elif cases:
+        parts.append("No variation stays a valid vault within the limits.")
+    if breaking:
+        higher = [c for c in breaking if c["loss_m"] is not None and c["loss_m"] < -0.005]
+        parts.append(f"{_count(breaking, 'variation')} of {len(cases)} "
+                     f"{'is' if len(breaking) == 1 else 'are'} valid only by breaking a limit of "
+                     "the problem ("
+                     + "; ".join(c["description"] for c in breaking) + ")"
+                     + ("; a height above the plan that way is not a better plan"
+                        if higher else "") + ".")
     if bad:
-        parts.append(f"{len(bad)} of {len(cases)} variations do not give a valid vault ("
-                     + "; ".join(f"{c['description']}: {c['outcome'].replace('_', ' ')}"
-                                 for c in bad) + ").")
-    else:
+        kinds = {}
+        for c in bad:
+            kinds.setdefault(c["outcome"].replace("_", " "), []).append(c["description"])
+        parts.append(f"{_count(bad, 'variation')} of {len(cases)} "
+                     f"{'is' if len(bad) == 1 else 'are'} not a valid vault ("
+                     + "; ".join(f"{k}: {', '.join(v)}" for k, v in kinds.items()) + ").")
+    elif not breaking:
         parts.append(f"All {len(cases)} variations remain valid vaults.")
     return " ".join(parts)
 
 
+def _count(items, noun):
+    n = len(items)
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 # ============================================================================ words
+def _torque_changes(a: Run, b: Run, j: int, intervals, T: float) -> list[str]:
+    """Torque M<j> of ``a`` against ``b`` phase by phase, for a coach: the size |M| compared
+    ("more torque" / "less torque", mean sizes in N m) and the direction in words
+    (reporting.text.torque_sense, from the sign conventions of docs/model.md)."""
+    key = f"M{j}_Nm"
+    lb = html.escape(b.label)
+    phases = []
+    for ph, t0, t1 in intervals:
+        t1c = min(t1, T)
+        if t1c - t0 < 0.02:
+            continue
+        t = np.linspace(t0, t1c, 200)
+        xa, xb = np.interp(t, a.t, a.col(key)), np.interp(t, b.t, b.col(key))
+        ma, mb = float(np.mean(np.abs(xa))), float(np.mean(np.abs(xb)))
+        same_sense = dominant_sense(j, xa) == dominant_sense(j, xb)
+        phases.append((ph, t0, t1c, ma, mb, senses(j, xa, xb, lb), same_sense))
+    shown = [p for p in phases if abs(p[3] - p[4]) >= 10.0 or not p[6]]
+
+    def size(ma, mb):
+        return "more" if ma - mb >= 10.0 else "less" if mb - ma >= 10.0 else "as much"
+
+    kinds = {size(p[3], p[4]) for p in shown}
+    if shown and len(shown) == len(phases) and len(kinds) == 1 and kinds != {"as much"}:
+        phrases = [f"{kinds.pop()} torque in every phase: "
+                   + ", ".join(f"{PHASE_WORDS[ph]} {ma:.0f} against {mb:.0f} N m on average "
+                               f"({sn})" for ph, _, _, ma, mb, sn, _ in shown)]
+    else:
+        phrases = [f"{size(ma, mb)} torque {PHASE_WORDS[ph]} ({t0:.2f}–{t1:.2f} s: {ma:.0f} "
+                   f"against {mb:.0f} N m on average, {sn})"
+                   for ph, t0, t1, ma, mb, sn, _ in shown]
+    Ma, Mb = a.col(key), b.col(key)
+    ia, ib = int(np.argmax(np.abs(Ma))), int(np.argmax(np.abs(Mb)))
+    peak = f"peak {torque_words(j, Ma[ia])} at {a.t[ia]:.2f} s"
+    if abs(Mb[ib]) >= 1.0:
+        peak += f" ({lb}: {torque_words(j, Mb[ib])} at {b.t[ib]:.2f} s)"
+    else:
+        peak += f" ({lb}: none)"
+    head = f"<b>{_coach_joint(j).capitalize()}</b>: "
+    if phrases:
+        return [head + "; ".join(phrases) + f"; {peak}."]
+    if abs(abs(Ma[ia]) - abs(Mb[ib])) >= 10 or (Ma[ia] > 0) != (Mb[ib] > 0):
+        return [head + f"{peak}."]
+    return []
+
+
 def coach_changes(a: Run, b: Run, intervals) -> list[str]:
     """What ``a`` does differently from ``b``, for a coach: height, effort per joint and phase,
     timing, pole bend. ``intervals``: (phase, start, end) of ``a``."""
@@ -192,40 +446,34 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
                if pa is not None and pb is not None else "")
         out.append(f"<b>{abs(dh) * 100:.0f} cm {'higher' if dh >= 0 else 'lower'}</b> than "
                    f"{html.escape(b.label)} ({ha:.2f} m against {hb:.2f} m{pts}).")
-    if not b.valid:
-        why = b.summary.get("outcome_reason") or b.outcome.replace("_", " ")
-        out.append(f"{html.escape(b.label)} is not a valid vault: {html.escape(why)}.")
+    for r in (a, b):
+        if not r.valid:
+            why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
+            out.append(f"{html.escape(r.label)} is not a valid vault: {html.escape(why)} "
+                       "(no decathlon points).")
+    ch, lb = setup_change(a, b), html.escape(b.label)
+    if "pole" in ch:
+        p = ch["pole"]
+        out.append(f"Uses <b>another pole</b>, {p['words']}: {p['a'].length:.2f} m long, "
+                   f"stiffness {p['a'].stiffness:.0f} N m² ({lb}: {p['b'].length:.2f} m, "
+                   f"{p['b'].stiffness:.0f} N m²).")
+    if "speed" in ch:
+        sa, sb = ch["speed"]["a"], ch["speed"]["b"]
+        out.append(f"Takes off <b>at {sa['takeoff_speed_mps']:.2f} m/s</b>, "
+                   f"{num(sa['takeoff_angle_deg'], '.1f')}° above the horizontal ({lb}: "
+                   f"{sb['takeoff_speed_mps']:.2f} m/s, {num(sb['takeoff_angle_deg'], '.1f')}°).")
+    if "x" in ch:
+        x = ch["x"]
+        same = ""
+        if a.has("chord_ratio") and b.has("chord_ratio"):
+            ra, rb = float(a.col("chord_ratio")[0]), float(b.col("chord_ratio")[0])
+            if abs(ra - rb) < 0.0005:
+                same = f" (the same chord at take-off, {ra:.3f} of the pole length)"
+        out.append(f"Takes off {abs(x['dx']) * 100:.0f} cm "
+                   f"{'closer to' if x['dx'] < 0 else 'further from'} the box{same}.")
     T = min(a.release_time_s, b.release_time_s)
     for j in range(1, min(a.n_joints, b.n_joints) + 1):
-        key = f"M{j}_Nm"
-        means = []
-        for ph, t0, t1 in intervals:
-            t1c = min(t1, T)
-            if t1c - t0 < 0.02:
-                continue
-            t = np.linspace(t0, t1c, 200)
-            d = np.interp(t, a.t, a.col(key)) - np.interp(t, b.t, b.col(key))
-            means.append((ph, t0, t1c, float(np.mean(d))))
-        big = [m for m in means if abs(m[3]) >= 10.0]
-        if big and len(big) == len(means) and len({m[3] > 0 for m in big}) == 1:
-            phrases = [f"{'more' if big[0][3] > 0 else 'less'} torque in every phase ("
-                       + ", ".join(f"{PHASE_WORDS[ph]} {m:+.0f} N m" for ph, _, _, m in big)
-                       + " on average)"]
-        else:
-            phrases = [f"{'more' if m > 0 else 'less'} torque {PHASE_WORDS[ph]} "
-                       f"({t0:.2f}–{t1:.2f} s, {m:+.0f} N m on average)" for ph, t0, t1, m in big]
-        Ma, Mb = a.col(key), b.col(key)
-        ia, ib = int(np.argmax(np.abs(Ma))), int(np.argmax(np.abs(Mb)))
-        peak = f"peak {Ma[ia]:+.0f} N m at {a.t[ia]:.2f} s"
-        if abs(Mb[ib]) >= 1.0:
-            peak += f" ({html.escape(b.label)}: {Mb[ib]:+.0f} N m at {b.t[ib]:.2f} s)"
-        else:
-            peak += f" ({html.escape(b.label)}: none)"
-        if phrases:
-            out.append(f"<b>{_coach_joint(j).capitalize()}</b>: " + "; ".join(phrases)
-                       + f"; {peak}.")
-        elif abs(Ma[ia] - Mb[ib]) >= 10:
-            out.append(f"<b>{_coach_joint(j).capitalize()}</b>: {peak}.")
+        out += _torque_changes(a, b, j, intervals, T)
     dt = a.release_time_s - b.release_time_s
     if abs(dt) >= 0.0005:
         out.append(f"Lets go of the pole <b>{abs(dt) * 1000:.0f} ms "
@@ -259,13 +507,16 @@ p, ul { margin: 0.6mm 0; } ul { padding-left: 4.5mm; } li { margin: 0.3mm 0; }
 .big { font-size: 15pt; font-weight: bold; }
 .row { display: flex; gap: 4mm; }
 .row > div { flex: 1; min-width: 0; }
-img { max-width: 100%; max-height: 84mm; width: auto; height: auto; display: block;
+img { max-width: 100%; max-height: 76mm; width: auto; height: auto; display: block;
       margin: 0 auto; }
 .figs > div:first-child { flex: 0 0 43%; } .figs > div:last-child { flex: 1; }
 table { border-collapse: collapse; width: 100%; font-size: 7.6pt; }
 th, td { padding: 0.3mm 1.2mm; border-bottom: 0.2mm solid #ddd; text-align: right; }
 th:first-child, td:first-child { text-align: left; }
 .bad { color: #b00; } .ok { color: #060; }
+table.rob td { white-space: nowrap; }
+table.rob td.lim, table.rob th:last-child { text-align: left; font-size: 6.6pt; white-space: normal; }
+ul.cols { columns: 2; column-gap: 5mm; } ul.cols li { break-inside: avoid; }
 .small { font-size: 7.2pt; color: #333; }
 @media print { body { max-width: none; } .noprint { display: none; } }
 """
@@ -276,13 +527,12 @@ def _png_data_uri(fig, dpi=110) -> str:
 
 
 def _fmt(v, spec, dash="—"):
-    if v is None:
-        return dash
-    try:
-        f = float(v)
-    except (TypeError, ValueError):
-        return html.escape(str(v))
-    return format(f, spec) if math.isfinite(f) else dash
+    return html.escape(num(v, spec, dash=dash))
+
+
+def _with_unit(text: str, unit: str) -> str:
+    """A formatted number with its unit, or the dash alone."""
+    return text if text == "—" else f"{text} {unit}"
 
 
 def _limits_items(run: Run) -> list[str]:
@@ -303,12 +553,35 @@ def _limits_items(run: Run) -> list[str]:
     items.append(f"Pole: {pp.length:.2f} m long, bending stiffness {pp.stiffness:.0f} N m²"
                  + (f", axial spring {pp.axial_stiffness:.0f} N" if pp.axial_stiffness else "")
                  + ".")
+    pe = pole_energy_at_takeoff(run)
+    if pe is not None:
+        items.append(f"At take-off the pole is already planted and bent (chord "
+                     f"{num(pe['chord_ratio'], '.3f')} of its length): it stores "
+                     f"{num(pe['E_pole_J'], '.0f')} J, {num(pe['share'] * 100, '.0f')} % of the "
+                     f"take-off energy ({num(pe['E_takeoff_J'], '.0f')} J above the ground). "
+                     "A real pole is straight when planted: this energy would first have to "
+                     "come out of the run-up.")
     if run.kind == "optimise":
         items += _optimiser_limits(lim, p)
     items.append(f"A valid vault releases with the body moving towards the mat and peaks over the "
                  f"bar zone, {abs(lim.bar_x_max):.2f} to {abs(lim.bar_x_min):.2f} m beyond the "
                  "back of the box.")
     return items
+
+
+def pole_energy_at_takeoff(run: Run) -> dict | None:
+    """The pole's strain energy at t = 0 (J), the take-off energy above ground (J: E_total at
+    t = 0 minus total mass × g × 0.20 m, the energy the work limit is measured against), its
+    share and the chord ratio at t = 0; None without those columns. From the trajectory, so
+    that a summary's ``energy_takeoff_J`` (from the box in older results, above ground in newer
+    ones) does not matter."""
+    if not (run.has("E_pole_J") and run.has("E_total_J")):
+        return None
+    E_pole = float(run.col("E_pole_J")[0])
+    E0 = float(run.col("E_total_J")[0]) - Chain(run.segments).total_mass * G * GROUND_Y
+    cr = float(run.col("chord_ratio")[0]) if run.has("chord_ratio") else None
+    return dict(E_pole_J=E_pole, E_takeoff_J=E0, share=E_pole / E0 if E0 > 0 else None,
+                chord_ratio=cr)
 
 
 def _optimiser_limits(lim, p) -> list[str]:
@@ -337,7 +610,8 @@ def _optimiser_limits(lim, p) -> list[str]:
                        "take-off energy")
     try:
         lo, hi = lim.theta_range(0)
-        clauses.append(f"shoulder angle {math.degrees(lo):.0f}° to {math.degrees(hi):.0f}°")
+        clauses.append(f"shoulder angle {num(math.degrees(lo), '.0f')}° to "
+                       f"{num(math.degrees(hi), '.0f')}°")
     except Exception:
         pass
     if clauses:
@@ -355,9 +629,10 @@ SIMPLIFICATIONS = [
     "The pole has no mass and bends as an ideal elastic rod; the hands hold it at one point.",
     "After release only the centre of mass is followed (free flight); the athlete's shape over "
     "the bar is not modelled.",
-    "The athlete's effort is two joint torques: wrists (turning the pole top; positive bends the "
-    "pole further) and shoulders (positive increases the shoulder angle θ between arms and "
-    "body).",
+    "The athlete's effort is two joint torques. Wrists on the pole top: \"bending the pole "
+    "further\" or \"against the bend\". Shoulders: \"swinging the body up\" (the angle θ "
+    "between arms and body growing from 0 at take-off towards 180° upside down) or \"holding the "
+    "swing back\". \"More torque\" means larger in size, whichever the direction.",
 ]
 
 
@@ -394,11 +669,15 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                  f"<span class='small'>highest point of the centre of mass above the ground"
                  f"</span></div>"
                  f"<div>Decathlon points<br><span class='big'>{pts if pts is not None else '—'}"
-                 f"</span><br><span class='small'>IAAF table for {hv} m</span></div>"
+                 f"</span><br><span class='small'>"
+                 + (f"IAAF table for {hv} m" if pts is not None
+                    else e(f"none: {run.decathlon_points_reason}"))
+                 + "</span></div>"
                  f"<div>Verdict<br><span class='big {'ok' if valid else 'bad'}'>"
                  f"{'valid vault' if valid else e(out_txt)}</span><br>"
                  f"<span class='small'>peak at {_fmt(run.peak_x_m, '+.2f')} m (bar zone "
-                 f"{bz[0]:.2f} to {bz[1]:.2f} m); release {run.release_time_s:.2f} s after "
+                 f"{num(bz[0], '.2f')} to {num(bz[1], '.2f')} m); release "
+                 f"{run.release_time_s:.2f} s after "
                  f"take-off</span>{solver}</div></div>")
     # figures
     parts.append("<div class='row figs'>")
@@ -421,7 +700,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
     else:
         why = next((n for n in notes if "hand-tuned" in n), "no baseline to compare with")
         parts.append(f"<h2>Comparison</h2><p>{e(why)}.</p>")
-    # events + robustness
+    # events + limits assumed
     parts.append("<div class='row'><div>")
     parts.append("<h2>Phases and events</h2><table><tr><th>event</th><th>time</th>"
                  "<th>CoM height</th><th>chord / L</th></tr>")
@@ -431,7 +710,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         ts = ev["time_s"]
         parts.append(f"<tr><td>{names.get(ev['event'], ev['event'])}</td>"
                      f"<td>{'not reached' if ts is None else f'{ts * 1000:.0f} ms'}</td>"
-                     f"<td>{_fmt(ev.get('com_height_m'), '.2f')} m</td>"
+                     f"<td>{_with_unit(_fmt(ev.get('com_height_m'), '.2f'), 'm')}</td>"
                      f"<td>{_fmt(ev.get('chord_ratio'), '.3f')}</td></tr>")
     parts.append("</table>")
     pw = {"bend": "pole bends", "recoil": "pole unbends", "past_vertical": "pole past vertical"}
@@ -439,20 +718,33 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         f"{pw[p]} {a * 1000:.0f}–{b_ * 1000:.0f} ms" for p, a, b_ in intervals)
         + f". Torques and angles every {1000 / rate:.0f} ms: <code>{e(technique_file)}</code>."
         "</p>")
-    parts.append("</div><div>")
+    parts.append("</div><div><h2>Limits assumed</h2><ul class='small'>")
+    parts += [f"<li>{e(s)}</li>" for s in _limits_items(run)]
+    parts.append("</ul></div></div>")
+    # robustness, full width: one line per case, the limits it breaks beside it
     parts.append("<h2>How robust is it?</h2>")
     if rob is not None:
         n = rob["nominal"]
-        parts.append("<table><tr><th>variation (re-simulated)</th><th>height</th>"
-                     "<th>change</th><th>result</th></tr>")
-        parts.append(f"<tr><td>as planned</td><td>{_fmt(n['peak_height_m'], '.2f')} m</td>"
-                     f"<td></td><td>{e(n['outcome'].replace('_', ' '))}</td></tr>")
-        for c in rob["cases"]:
-            ch = "—" if c["loss_m"] is None else f"{round(-c['loss_m'] * 100) + 0:+d} cm"
-            cls = "ok" if c["outcome"] == "valid" else "bad"
+        parts.append("<table class='rob'><tr><th>variation (re-simulated)</th><th>height</th>"
+                     "<th>change</th><th>result</th><th>limits of the problem (all of them: "
+                     "robustness.csv)</th></tr>")
+        for k, c in enumerate([dict(n, description="as planned", loss_m=None)] + rob["cases"]):
+            ch = ("" if k == 0 else
+                  "—" if c["loss_m"] is None else f"{num(-c['loss_m'] * 100, '+.0f')} cm")
+            cls = "ok" if _within(c) else "bad"
+            broken = c.get("limits_broken")
+            res = c["outcome"].replace("_", " ")
+            if broken and c["outcome"] == "valid":
+                res = "valid, breaks limits"
+            if broken:
+                more = f"; +{len(broken) - 2} more" if len(broken) > 2 else ""
+                lim_txt = f"<span class='bad'>breaks: {e('; '.join(broken[:2]))}{e(more)}</span>"
+            else:
+                lim_txt = "kept" if broken is not None else "not checked"
             parts.append(f"<tr><td>{e(c['description'])}</td>"
-                         f"<td>{_fmt(c['peak_height_m'], '.2f')} m</td><td>{ch}</td>"
-                         f"<td class='{cls}'>{e(c['outcome'].replace('_', ' '))}</td></tr>")
+                         f"<td>{_with_unit(_fmt(c['peak_height_m'], '.2f'), 'm')}</td>"
+                         f"<td>{ch}</td><td class='{cls}'>{e(res)}</td>"
+                         f"<td class='lim'>{lim_txt}</td></tr>")
         parts.append("</table>")
         stated = n.get("stated_peak_height_m")
         extra = ""
@@ -463,13 +755,10 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         parts.append(f"<p class='small'>{e(robustness_sentence(rob))}{e(extra)}</p>")
     else:
         parts.append(f"<p>{e(robustness_sentence(rob))}</p>")
-    parts.append("</div></div>")
-    # assumptions
-    parts.append("<div class='row'><div><h2>Limits assumed</h2><ul class='small'>")
-    parts += [f"<li>{e(s)}</li>" for s in _limits_items(run)]
-    parts.append("</ul></div><div><h2>What the model leaves out</h2><ul class='small'>")
+    # simplifications, two columns
+    parts.append("<h2>What the model leaves out</h2><ul class='small cols'>")
     parts += [f"<li>{e(s)}</li>" for s in SIMPLIFICATIONS]
-    parts.append("</ul></div></div>")
+    parts.append("</ul>")
     other_notes = [n for n in notes if "hand-tuned" not in n or baselines]
     if other_notes:
         parts.append("<p class='small'>Notes: " + e("; ".join(other_notes)) + "</p>")

@@ -1,0 +1,310 @@
+"""Numbers that do not mislead (project issue 9): no negative zero in anything the reporting layer
+writes, decathlon points only for valid vaults, torque changes worded by size and direction,
+robustness cases that break a limit flagged, the pole and the take-off in the comparison, the
+pole's energy at take-off stated."""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import re
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vaultopt.problem import TorqueProfile, load_problem
+from vaultopt.reporting import compare as cmp
+from vaultopt.reporting import export as ex
+from vaultopt.reporting import figures as fg
+from vaultopt.reporting import report as rp
+from vaultopt.reporting import runs as rn
+from vaultopt.reporting.phases import phase_events, phase_intervals
+from vaultopt.reporting.text import dominant_sense, num, torque_sense, torque_words
+
+ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = ROOT / "problems" / "reijne2016.toml"
+ALT = TorqueProfile([0.0, 0.3, 0.6, 1.0], [[0, 0], [100, 200], [100, 300], [0, 100]])
+#: a stand-alone "-0", "-0.0", "-0.000", ... (not part of "-0.05", "2026-01-05" or "x-0")
+NEG_ZERO = re.compile(r"(?<![\w.])-0(?:\.0+)?(?![\d.])")
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return load_problem(SHIPPED)
+
+
+@pytest.fixture(scope="module")
+def alt(problem):
+    return rn.run_from_problem(problem, label="alt", torques=ALT)
+
+
+@pytest.fixture(scope="module")
+def hand(problem):
+    return rn.run_from_problem(problem, label="hand")
+
+
+def _tiny_negative(run, label="tiny"):
+    """The run with quantities that are negative but round to zero."""
+    tr = dict(run.trajectory)
+    n = len(tr["time_s"])
+    tr["M1_Nm"] = np.full(n, -1e-7)
+    tr["com_x_m"] = np.asarray(tr["com_x_m"], float) * 0.0 - 1e-7
+    s = dict(run.summary, com_vx_release_mps=-1e-6, E_pole_release_J=-1e-9, M1_peak_Nm=-1e-7,
+             peak_x_m=-1e-6)
+    return replace(run, label=label, trajectory=tr, summary=s)
+
+
+# ============================================================================ negative zero
+def test_num_never_writes_negative_zero():
+    assert num(-0.0004, ".3f") == "0.000"
+    assert num(-0.0, ".1f") == "0.0"
+    assert num(-0.2, "+.0f") == "+0"
+    assert num(-0.2, ".0f") == "0"
+    assert num(-0.6, ".0f") == "-1"
+    assert num(-0.05, ".2f") == "-0.05"
+    assert num(-1e-9, "+.1%") == "+0.0%"
+    assert num(None, ".2f") == "—" and num(float("nan"), ".2f", dash="") == ""
+
+
+def test_no_negative_zero_in_csv_and_tables(alt):
+    tiny = _tiny_negative(alt)
+    # a copy that differs by less than the rounding: its differences are -0.000...
+    same = replace(alt, label="same", summary={k: (v * (1 + 1e-12) if isinstance(v, float)
+                                                   else v) for k, v in alt.summary.items()})
+    texts = {"technique": ex.coach_csv(tiny, 100.0), "events": ex.events_csv(tiny)}
+    table = cmp.comparison_table([tiny, same])
+    texts.update(csv=cmp.table_csv(table), md=cmp.table_markdown(table),
+                 txt=cmp.table_text(table))
+    rob = {"nominal": dict(peak_height_m=6.0, outcome="valid", release_time_s=0.9),
+           "cases": [dict(case="x", description="x", peak_height_m=6.0, loss_m=-1e-9,
+                          release_time_s=0.9, outcome="valid")]}
+    texts["robustness"] = rp.robustness_csv(rob)
+    texts["words"] = "\n".join(cmp.differences(tiny, same) + cmp.differences(same, tiny))
+    f = fg.torques_figure([tiny])
+    texts["html"] = rp.report_html(tiny, [same], rob, phase_events(tiny),
+                                   {"vault": f, "torques": f})
+    for name, text in texts.items():
+        assert not NEG_ZERO.search(text), (name, NEG_ZERO.findall(text)[:5])
+    # and the numbers are there
+    rows = list(csv.reader(io.StringIO(texts["technique"])))
+    assert rows[1][rows[0].index("M1_Nm")] == "0.0"
+
+
+# ============================================================================ decathlon points
+@pytest.fixture(scope="module")
+def back(problem):
+    """No torques at all: the athlete is thrown back towards the runway (not a valid vault)."""
+    return rn.run_from_problem(problem, label="back", torques=TorqueProfile.zeros(2))
+
+
+def _cheap_figs(runs):
+    f = fg.torques_figure(runs)
+    return {"vault": f, "torques": f}
+
+
+def test_decathlon_points_only_for_valid_vaults(alt, back):
+    assert back.outcome == "thrown_back" and np.isfinite(back.peak_height_m)
+    assert back.decathlon_points is None
+    assert back.decathlon_points_reason.startswith("not a valid vault: at release the CoM")
+    assert alt.valid and alt.decathlon_points > 1000 and alt.decathlon_points_reason is None
+    # the summary of a newer simulate (None and a reason) and a peak outside the bar zone
+    new = replace(back, summary=dict(back.summary, decathlon_points=None,
+                                     decathlon_points_reason="not a valid vault"))
+    assert new.decathlon_points is None
+    outside = replace(alt, summary=dict(alt.summary, outcome="peak_outside_bar_zone",
+                                        in_bar_zone=False))
+    assert outside.decathlon_points is None
+    opt_old = replace(alt, kind="optimise",
+                      summary={k: v for k, v in alt.summary.items() if k != "outcome"}
+                      | {"in_bar_zone": False, "resimulated_peak_height_m": 6.0})
+    assert opt_old.outcome == "peak_outside_bar_zone" and opt_old.decathlon_points is None
+    # the table and the words show none, not a number
+    rows = {r[0]: r for r in cmp.comparison_table([alt, back])["rows"]}
+    assert rows["decathlon points"][2:] == [str(alt.decathlon_points), "—", "—"]
+    words = cmp.differences(alt, back)
+    assert not any(re.search(r"\d decathlon points", w) for w in words), words
+    assert any(w.startswith("back is not a valid vault") and "no decathlon points" in w
+               for w in words)
+
+
+def test_report_and_export_show_no_points_for_an_invalid_vault(alt, back):
+    html = rp.report_html(back, [alt], None, phase_events(back), _cheap_figs([back, alt]))
+    assert "Decathlon points<br><span class='big'>—</span>" in html
+    assert "none: not a valid vault: at release the CoM" in html
+    assert "decathlon points more" not in html and "decathlon points fewer" not in html
+    files = ex.export_files([back, alt], robustness=False, animation=False, vector=None,
+                            baseline=False)
+    meta = json.loads(files["export.json"])
+    b, a = meta["inputs"]
+    assert b["decathlon_points"] is None and b["decathlon_points_reason"].startswith("not a")
+    assert a["decathlon_points"] == alt.decathlon_points
+
+
+# ============================================================================ torque words
+def _profile(m1, m2=(0, 200, 300, 100)):
+    return TorqueProfile([0.0, 0.3, 0.6, 1.0], [[m1, m] for m in m2])
+
+
+@pytest.fixture(scope="module")
+def wrist_pair(problem):
+    """Two vaults whose wrist torque works against the bend throughout: -100 N m ("soft")
+    and -250 N m ("hard"); the shoulder torques are the same."""
+    return (rn.run_from_problem(problem, label="soft", torques=_profile(-100.0)),
+            rn.run_from_problem(problem, label="hard", torques=_profile(-250.0)))
+
+
+def test_torque_words_follow_the_sign_conventions():
+    assert torque_sense(1, +1) == "bending the pole further"
+    assert torque_sense(1, -3) == "against the bend"
+    assert torque_sense(2, +1) == "swinging the body up"      # M2 > 0 increases theta
+    assert torque_sense(2, -1) == "holding the swing back"
+    assert torque_words(1, -469.4) == "469 N m against the bend"
+    assert torque_words(2, 0.2) == "no torque"
+    assert dominant_sense(1, [100, -100, 100, -100]) == "changing sense"
+    assert dominant_sense(2, [-300, -250, 20]) == "holding the swing back"
+
+
+def test_less_negative_torque_is_less_torque(wrist_pair, problem):
+    """A wrist torque of -100 N m against -250 N m is *less* torque (both against the bend), not
+    "more torque, +150 N m"."""
+    soft, hard = wrist_pair
+    words = rp.coach_changes(soft, hard, phase_intervals(soft))
+    wrist = next(w for w in words if w.startswith("<b>Wrists"))
+    assert "less torque in every phase" in wrist and "more torque" not in wrist
+    assert "100 against 250 N m on average (both against the bend)" in wrist
+    assert "peak 100 N m against the bend at 0.00 s (hard: 250 N m against the bend" in wrist
+    assert "+150" not in wrist and "+" not in wrist
+    diff = cmp.differences(soft, hard)
+    peak = next(w for w in diff if w.startswith("peak wrist torque"))
+    assert peak.startswith("peak wrist torque 150 N m smaller (100 N m against the bend")
+    assert any(w.startswith("wrist torque smaller from 0.00 s") and "both against the bend" in w
+               for w in diff), diff
+    assert not any("higher by" in w or "lower by" in w for w in diff)
+    # the other way round: more torque, same direction words
+    back = rp.coach_changes(hard, soft, phase_intervals(hard))
+    assert "more torque in every phase" in next(w for w in back if w.startswith("<b>Wrists"))
+
+
+def test_opposite_senses_are_said(problem, alt):
+    """A shoulder torque that holds the swing back against one that swings the body up."""
+    brake = rn.run_from_problem(problem, label="brake",
+                                torques=_profile(0.0, m2=(-150, -150, -150, -150)))
+    diff = cmp.differences(brake, alt)
+    assert any(w.startswith("shoulder torques in opposite senses from 0.08 s")
+               and "brake: holding the swing back, alt: swinging the body up" in w
+               for w in diff), diff
+    assert "no wrist torque (alt: peak 100 N m bending the pole further at 0.30 s)" in diff
+
+
+# ============================================================================ robustness limits
+@pytest.fixture(scope="module")
+def tight(problem):
+    """The ALT vault under limits it keeps as planned, but not with all torques +5 %: shoulder
+    torque <= 310 N m (planned 300), positive work <= 55 % of the take-off energy (planned
+    54 %); the other limits wide."""
+    lim = replace(problem.limits, M_max=(500.0, 310.0), work_fraction_max=0.55,
+                  M_omega0=(200.0, 200.0), omega_max=40.0, theta_max=9.0, beta_min=-1.2,
+                  beta_max=1.2, release_phi_max=1.0)
+    prob = replace(problem, limits=lim)
+    run = rn.run_from_problem(prob, label="alt", torques=ALT)
+    return run, rp.robustness(run)
+
+
+def test_robustness_flags_the_limits_a_case_breaks(tight):
+    run, rob = tight
+    assert rob["nominal"]["outcome"] == "valid" and rob["nominal"]["limits_broken"] == []
+    cases = {c["case"]: c for c in rob["cases"]}
+    up = cases["all +5%"]
+    assert up["outcome"] == "valid" and up["loss_m"] < 0          # higher than the plan ...
+    assert up["limits_broken"][0] == "shoulder torque 315 N m > 310 N m"   # ... by breaking
+    assert re.fullmatch(r"positive work 5\d % > 55 %", up["limits_broken"][1]), up["limits_broken"]
+    assert cases["all -5%"]["limits_broken"] == []
+    head, *body = list(csv.reader(io.StringIO(rp.robustness_csv(rob))))
+    assert head[-1] == "limits_broken"
+    rows = {r[0]: r for r in body}
+    assert rows["nominal"][-1] == "none" and rows["all -5%"][-1] == "none"
+    assert rows["all +5%"][-1].startswith("shoulder torque 315 N m > 310 N m; positive work")
+    words = rp.robustness_sentence(rob)
+    assert "valid only by breaking a limit of the problem" in words
+    assert "all torques +5 %" in words
+    assert "a height above the plan that way is not a better plan" in words
+    html = rp.report_html(run, [], rob, phase_events(run), _cheap_figs([run]))
+    assert re.search(r"breaks: shoulder torque 315 N m &gt; 310 N m; positive work 5\d % &gt; "
+                     r"55 %", html)
+
+
+def test_limits_check_reads_every_kind_of_limit(tight, problem):
+    """The interim check (to be replaced by solve.limits_check): torque-velocity at take-off,
+    joint speeds, the work against the take-off energy above ground, the bar zone."""
+    run, _ = tight
+    cols = run.trajectory
+    check = rp._interim_limits_check
+    lim = replace(problem.limits, M_max=(500.0, 310.0), M_omega0=(20.0, 15.0))
+    broken = check(replace(problem, limits=lim), cols, ALT, peak_x=0.5)
+    text = "; ".join(broken)
+    assert re.search(r"shoulder speed \d+\.\d rad/s > 15 rad/s \(torque-velocity limit zero\)",
+                     text), text
+    assert "arm rotation rate" in text and "rad/s > 10.0 rad/s" in text
+    assert "peak x +0.50 m outside the bar zone -0.80..0.00 m" in text
+    # the work fraction: W+ over E_total(0) - m g 0.20 (not over E_total(0) from the box)
+    W = float(cols["W1_pos_J"][-1] + cols["W2_pos_J"][-1])
+    E_box = float(cols["E_total_J"][0])
+    E_ground = E_box - 70.0 * 9.81 * 0.20
+    f = W / E_ground
+    assert f > W / E_box
+    between = replace(problem.limits, work_fraction_max=(W / E_box + f) / 2 / 1.0)
+    assert any(s.startswith("positive work") for s in check(replace(problem, limits=between),
+                                                          cols, ALT))
+
+
+# ============================================================================ pole and take-off
+def test_pole_and_takeoff_in_the_comparison(problem, alt):
+    from vaultopt.model.pole import PoleProperties
+    prob = replace(problem, pole=PoleProperties(2700.0, 4.45, None),
+                   takeoff=replace(problem.takeoff, vx=-9.0))
+    other = rn.run_from_problem(prob, label="other", torques=ALT)
+    table = cmp.comparison_table([other, alt])
+    rows = {r[0]: r for r in table["rows"]}
+    assert rows["pole stiffness"][1:] == ["N m²", "2700", "2522", "+178"]
+    assert rows["pole length"][1:] == ["m", "4.450", "4.570", "-0.120"]
+    assert rows["take-off speed"][1:] == ["m/s", f"{np.hypot(9.0, 1.2):.2f}", "8.78",
+                                          f"{np.hypot(9.0, 1.2) - np.hypot(8.7, 1.2):+.2f}"]
+    assert rows["take-off angle"][1:3] == ["deg", f"{np.degrees(np.arctan2(1.2, 9.0)):.1f}"]
+    text = cmp.table_text(table)
+    for name in ("pole stiffness (N m²)", "pole length (m)", "take-off speed (m/s)",
+                 "take-off angle (deg)"):
+        assert name in text
+    diff = cmp.differences(other, alt)
+    assert ("other's pole is 12.0 cm shorter and 7.1 % stiffer: 4.450 m long, stiffness "
+            "2700 N m² (alt: 4.570 m, 2522 N m²)") in diff
+    assert "other takes off at 9.08 m/s, 7.6° above the horizontal (alt: 8.78 m/s, 7.9°)" in diff
+    words = rp.coach_changes(other, alt, phase_intervals(other))
+    assert any(w.startswith("Uses <b>another pole</b>, 12.0 cm shorter and 7.1 % stiffer: "
+                            "4.45 m long, stiffness 2700 N m² (alt: 4.57 m, 2522 N m²)")
+               for w in words), words
+    assert any(w.startswith("Takes off <b>at 9.08 m/s</b>") for w in words)
+    # nothing to say when pole and take-off are the same
+    assert cmp.setup_differences(alt, alt) == [] and cmp.setup_change(alt, alt) == {}
+
+
+@pytest.mark.parametrize("pole", [{"stiffness": 2600.0, "length": 4.5, "axial_stiffness": None},
+                                  {"stiffness_Nm2": 2600.0, "length_m": 4.5,
+                                   "axial_stiffness_N": None}])
+def test_pole_keys_old_and_new(alt, pole):
+    r = replace(alt, summary=dict(alt.summary, pole=pole))
+    pp = r.pole_properties
+    assert (pp.stiffness, pp.length, pp.axial_stiffness) == (2600.0, 4.5, None)
+
+
+# ============================================================================ pole energy
+def test_report_states_the_pole_energy_at_takeoff(alt):
+    tr = alt.trajectory
+    E_pole = float(tr["E_pole_J"][0])
+    E0 = float(tr["E_total_J"][0]) - 70.0 * 9.81 * 0.20
+    assert 300 < E_pole < 500
+    html = rp.report_html(alt, [], None, phase_events(alt), _cheap_figs([alt]))
+    assert (f"it stores {E_pole:.0f} J, {E_pole / E0 * 100:.0f} % of the take-off energy "
+            f"({E0:.0f} J above the ground)") in html
+    assert "already planted and bent (chord 0.935 of its length)" in html
