@@ -111,7 +111,8 @@ def test_one_broken_limit_is_reported_alone(problem, key):
     found = check_limits(problem, sim_of(c), prof)
     assert [v.key for v in found] == [key], [v.words for v in found]
     v = found[0]
-    assert v.excess > 0 and v.words.startswith(v.quantity)
+    assert v.excess > 0
+    assert v.words.startswith("positive joint work" if key == "work_fraction_max" else v.quantity)
     if key.startswith(("release", "bar", "work")):
         assert v.time == pytest.approx(T[-1])
     elif key == "dM1_max":

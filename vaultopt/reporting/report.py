@@ -29,6 +29,7 @@ from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
 from vaultopt.reporting.text import dominant_sense, num, senses, torque_words
+from vaultopt.solve.limits_check import check_limits
 from vaultopt.solve.workflows import simulate_problem
 
 COACH_JOINT = {1: "wrists (turning the pole top)", 2: "shoulders (angle between arms and body)"}
@@ -117,162 +118,6 @@ LIMIT_TOLERANCE = 0.01
 ANGLE_TOLERANCE = 0.01   #: rad
 
 
-def _interim_limits_check(problem, cols: dict, profile, peak_x=None) -> list[str]:
-    """INTERIM limits check of a re-simulated vault against the problem's ``[limits]``: the
-    broken limits in words, e.g. ``["wrist torque 525 N m > 500 N m",
-    "positive work 21 % > 20 %"]`` (positive work as a share of the take-off energy above
-    ground); empty when none is broken.
-
-    A stop-gap for the robustness table, to be replaced by ``vaultopt.solve.limits_check``
-    (the complete every-instant check) once that module exists: same inputs (the problem, the
-    simulated columns, the torque profile), same result (the broken limits). Checked here:
-
-    * torque bounds |M_k| <= M_k_max at the profile's knots in [0, release] (the profile is
-      linear between knots, so its extremes are there), and the torque rate |dM_k/dt| <=
-      dM_k_max between them;
-    * the torque-velocity (Hill) limit M_k <= M_k_max (1 - w/w0), -M_k <= M_k_max (1 + w/w0)
-      at every stored sample (w: dβ/dt at the wrist, dθ/dt at the shoulder), as the
-      collocation's ``_joint_limits``;
-    * omega_max on the arm, shoulder and wrist angular velocities at every sample;
-    * positive work W1+ + W2+ over the take-off energy above ground (E_total at t = 0 minus
-      total mass × g × 0.20 m) <= work_fraction_max;
-    * the shoulder-angle and wrist-angle ranges, the pole's bending moment and normal force,
-      the ground clearance, the release conditions, and the bar zone (peak x, exactly).
-    """
-    lim = problem.limits
-    chain = Chain(problem.athlete.segments)
-    names = list(chain.joint_names)
-    nj = len(names)
-    t = np.asarray(cols["time_s"], float)
-    T = float(t[-1])
-    found = []
-
-    def add(priority, words):
-        found.append((priority, len(found), words))
-
-    def over(value, bound, tol=None):
-        tol = LIMIT_TOLERANCE * abs(bound) if tol is None else tol
-        return value > bound + tol
-
-    # torque bounds at the knots, torque rates between them
-    if profile is not None:
-        tk = np.asarray(profile.time, float)
-        tk = np.concatenate([[0.0], tk[(tk > 0.0) & (tk < T)], [T]])
-        Mk = np.atleast_2d(profile.value(tk))
-        for jj in range(min(nj, Mk.shape[1])):
-            m = np.abs(Mk[:, jj])
-            i = int(np.argmax(m))
-            if over(m[i], lim.M_max[jj]):
-                add(0, f"{names[jj]} torque {num(m[i], '.0f')} N m > "
-                           f"{num(lim.M_max[jj], '.0f')} N m")
-            dt = np.diff(tk)
-            ok = dt > 1e-12
-            if ok.any():
-                rate = np.abs(np.diff(Mk[:, jj])[ok] / dt[ok])
-                r = float(np.max(rate))
-                if over(r, lim.dM_max[jj]):
-                    add(5, f"{names[jj]} torque rate {num(r, '.0f')} N m/s > "
-                               f"{num(lim.dM_max[jj], '.0f')} N m/s")
-    # torque-velocity at every sample
-    speed_cols = ["dbeta_radps", "dtheta_radps"] + [f"dtheta{k}_radps" for k in range(3, nj + 1)]
-    for jj in range(nj):
-        mc, wc = f"M{jj + 1}_Nm", speed_cols[jj]
-        if mc not in cols or wc not in cols:
-            continue
-        M, w = np.asarray(cols[mc], float), np.asarray(cols[wc], float)
-        M0, w0 = lim.M_max[jj], lim.M_omega0[jj]
-        cap_pos, cap_neg = M0 * (1 - w / w0), M0 * (1 + w / w0)
-        excess = np.maximum(M - cap_pos, -M - cap_neg)
-        i = int(np.argmax(excess))
-        if excess[i] > LIMIT_TOLERANCE * M0:
-            if abs(w[i]) > w0:   # faster than the speed at which the torque capacity is zero
-                add(3, f"{names[jj]} speed {num(abs(w[i]), '.1f')} rad/s > {num(w0, '.0f')} "
-                       f"rad/s (torque-velocity limit zero) at {t[i]:.2f} s")
-            else:
-                cap = cap_pos[i] if M[i] > 0 else cap_neg[i]
-                add(3, f"{names[jj]} torque-velocity {num(abs(M[i]), '.0f')} > "
-                       f"{num(cap, '.0f')} N m ({num(abs(w[i]), '.1f')} rad/s, {t[i]:.2f} s)")
-    # angular velocities
-    om = lim.omega_max
-    rates = [("dphi_radps", "arm rotation rate")]
-    rates += [(f"dtheta{'' if k == 2 else k}_radps", f"{names[k - 1]} angular velocity")
-              for k in range(2, nj + 1)]
-    rates.append(("dbeta_radps", "wrist angular velocity"))
-    for c, words in rates:
-        if c in cols:
-            v = float(np.max(np.abs(cols[c])))
-            if over(v, om):
-                add(4, f"{words} {num(v, '.1f')} rad/s > {num(om, '.1f')} rad/s")
-    # positive work against the take-off energy above ground
-    wpos = [f"W{k}_pos_J" for k in range(1, nj + 1)]
-    if "E_total_J" in cols and all(c in cols for c in wpos):
-        W = sum(float(cols[c][-1]) for c in wpos)
-        E0 = float(cols["E_total_J"][0]) - chain.total_mass * G * GROUND_Y
-        frac = W / E0 if E0 > 0 else float("inf")
-        if over(frac, lim.work_fraction_max):
-            # "positive work 21 % > 20 %": of the take-off energy above ground (the report's
-            # limits and docs/reports.md say so)
-            add(1, f"positive work {num(frac * 100, '.0f')} % > "
-                   f"{num(lim.work_fraction_max * 100, '.0f')} %")
-    # joint ranges, pole loads, ground, release
-    for k in range(2, nj + 1):
-        c = f"theta{'' if k == 2 else k}_rad"
-        if c in cols:
-            lo, hi = lim.theta_range(k - 2)
-            th = np.asarray(cols[c], float)
-            if th.max() > hi + ANGLE_TOLERANCE or th.min() < lo - ANGLE_TOLERANCE:
-                v, b, rel = ((th.max(), hi, ">") if th.max() > hi + ANGLE_TOLERANCE
-                             else (th.min(), lo, "<"))
-                add(6, f"{names[k - 1]} angle {num(math.degrees(v), '.0f')}° {rel} "
-                           f"{num(math.degrees(b), '.0f')}°")
-    if "beta_rad" in cols:
-        db = np.asarray(cols["beta_rad"], float) - float(cols["beta_rad"][0])
-        if db.max() > lim.beta_max + ANGLE_TOLERANCE or db.min() < lim.beta_min - ANGLE_TOLERANCE:
-            v = db.max() if db.max() - lim.beta_max > lim.beta_min - db.min() else db.min()
-            add(6, f"wrist angle change {num(math.degrees(v), '+.0f')}° outside "
-                       f"{num(math.degrees(lim.beta_min), '+.0f')}° to "
-                       f"{num(math.degrees(lim.beta_max), '+.0f')}°")
-    if "max_bending_Nm" in cols:
-        v = float(np.max(cols["max_bending_Nm"]))
-        if over(v, lim.pole_moment_max):
-            add(7, f"pole bending moment {num(v, '.0f')} N m > "
-                       f"{num(lim.pole_moment_max, '.0f')} N m")
-    if "Rn_N" in cols:
-        rn_ = np.asarray(cols["Rn_N"], float)
-        if over(float(rn_.max()), lim.pole_force_max):
-            add(7, f"pole normal force {num(rn_.max(), '.0f')} N > "
-                       f"{num(lim.pole_force_max, '.0f')} N")
-        if float(rn_.min()) < lim.Rn_min - LIMIT_TOLERANCE * max(lim.Rn_min, 1.0):
-            add(7, f"pole normal force {num(rn_.min(), '.0f')} N < "
-                       f"{num(lim.Rn_min, '.0f')} N (the pole unloads)")
-    if "lowest_y_m" in cols:
-        low = float(np.min(cols["lowest_y_m"])) - GROUND_Y
-        if low < lim.ground_clearance - 0.005:
-            add(8, f"lowest body point {num(low, '.2f')} m above the ground < "
-                       f"{num(lim.ground_clearance, '.2f')} m")
-    if "pole_angle_rad" in cols:
-        v = abs(float(cols["pole_angle_rad"][-1]) - math.pi / 2)
-        if v > lim.release_pole_angle_max + ANGLE_TOLERANCE:
-            add(9, f"pole {num(math.degrees(v), '.0f')}° from vertical at release > "
-                       f"{num(math.degrees(lim.release_pole_angle_max), '.0f')}°")
-    if "phi_rad" in cols:
-        v = abs(float(cols["phi_rad"][-1]))
-        if v > lim.release_phi_max + ANGLE_TOLERANCE:
-            add(9, f"arm angle {num(math.degrees(v), '.0f')}° at release > "
-                       f"{num(math.degrees(lim.release_phi_max), '.0f')}°")
-    if "body_angle_rad" in cols:
-        v = float(cols["body_angle_rad"][-1])
-        if v < lim.release_body_min - ANGLE_TOLERANCE:
-            add(9, f"body angle {num(math.degrees(v), '.0f')}° at release < "
-                       f"{num(math.degrees(lim.release_body_min), '.0f')}°")
-    if peak_x is not None and math.isfinite(peak_x) and not (
-            lim.bar_x_min <= peak_x <= lim.bar_x_max):
-        add(2, f"peak x {num(peak_x, '+.2f')} m outside the bar zone "
-                   f"{num(lim.bar_x_min, '.2f')}..{num(lim.bar_x_max, '.2f')} m")
-    # the limits a coach asks about first: torque, work, bar zone
-    return [w for _, _, w in sorted(found)]
-
-
 def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | None:
     """Re-simulate the solution with perturbed torques: dict(nominal=..., cases=[...]) with
     heights (m), losses (m, positive = lower) and outcomes; None if it cannot be re-simulated."""
@@ -290,7 +135,7 @@ def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | N
         px = s.summary.get("peak_x_m") if s.released else None
         return dict(peak_height_m=float(h) if s.released else None, outcome=s.outcome,
                     reason=s.reason, release_time_s=float(s.release_time), peak_x_m=px,
-                    limits_broken=_interim_limits_check(run.problem, s.columns, p, px))
+                    limits_broken=[v.words for v in check_limits(run.problem, s, torques=p)])
 
     nominal = sim(prof)
     nominal["stated_peak_height_m"] = run.peak_height_m

@@ -104,9 +104,13 @@ class Violation:
     def words(self) -> str:
         """The violation as a sentence: "wrist torque 493 N m above its torque-velocity limit
         408 N m at t = 0.000 s"."""
+        side = "above" if self.value > self.bound else "below"
+        if self.key == "work_fraction_max":   # a share of the take-off energy: in percent
+            v, b = _pair(100.0 * self.value, 100.0 * self.bound)
+            return (f"positive joint work {v} % of the take-off energy, {side} the limit {b} % "
+                    f"at t = {self.time:.3f} s")
         v, b = _pair(self.value, self.bound)
         u = f" {self.unit}" if self.unit else ""
-        side = "above" if self.value > self.bound else "below"
         return f"{self.quantity} {v}{u} {side} {self.limit} {b}{u} at t = {self.time:.3f} s"
 
     def __str__(self):
