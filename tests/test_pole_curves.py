@@ -1,21 +1,29 @@
-"""The pole on its own (vaultopt/solve/pole_curves.py): chord-stiffness and bending-stiffness curves against the
+"""The pole on its own (vaultopt/solve/pole_curves.py, reporting/pole_figures.py,
+`vaultopt pole-curves`; docs/pole.md): chord-stiffness and bending-stiffness curves against the
 Euler load, the independent shooting solution of tests/reference_elastica.py and the linear
 beam-column solution; the load envelope of the reference vault against its reported largest
 bending moment."""
 from __future__ import annotations
 
+import io
+import json
 import math
 import os
 import sys
 from pathlib import Path
 
+import matplotlib.image as mpimg
 import numpy as np
 import pytest
 import scipy.special as sps
-from scipy.optimize import root
+from scipy.optimize import brentq, root
 
+from vaultopt.cli import main
 from vaultopt.model.pole import PoleProperties, PoleSolver
+from vaultopt.reporting import pole_figures as pf
+from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.runs import load_run
+from vaultopt.results.store import read_csv
 from vaultopt.solve import pole_curves as pc
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -273,3 +281,52 @@ def test_envelope_of_a_trajectory_without_pole_unknowns(reference_vault):
     b = pc.load_envelope(full, run.pole_properties, n_s=51).columns
     for n in pc.ENVELOPE_COLUMNS:
         np.testing.assert_allclose(a[n], b[n], rtol=1e-9, atol=1e-9)
+
+
+# ============================================================================ figures and CLI
+def _png_ok(png: bytes):
+    px = mpimg.imread(io.BytesIO(png), format="png")[..., :3]
+    assert px.shape[0] > 400 and px.shape[1] > 600 and px.std() > 0.05
+
+
+def test_figures_render_and_are_reproducible(chord_curves, bending_curves, reference_vault):
+    figs = [pf.chord_stiffness_figure(chord_curves), pf.bending_stiffness_figure(bending_curves),
+            pf.run_envelope_figure(reference_vault)]
+    again = [pf.chord_stiffness_figure(chord_curves)]         # same input, same bytes
+    assert figure_bytes(again[0], "png") == figure_bytes(figs[0], "png")
+    for fig in figs:
+        _png_ok(figure_bytes(fig, "png"))
+        for ax in fig.axes:
+            assert "(" in ax.get_ylabel()
+    assert "δ/L" in figs[0].axes[1].get_xlabel() and "(rad)" in figs[1].axes[0].get_xlabel()
+    assert "(m)" in figs[2].axes[1].get_xlabel()
+    text = pf.envelope_section_html(reference_vault, figs[2])
+    assert "data:image/png;base64," in text and "2602 N m" in text
+
+
+def test_cli_pole_curves(tmp_path, capsys):
+    out = tmp_path / "curves"
+    argv = ["pole-curves", "--stiffness", "2000", "--length", "4.2", "--moments", "-200", "0",
+            "300", "--forces", "0", "500", "1500", "--axial-stiffness", "3e5", "--out", str(out),
+            "--vector", "none"]
+    assert main(argv) == 0
+    said = capsys.readouterr().out
+    assert "Euler load 1119.0 N" in said and "ratio 1.0000000" in said
+    files = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    assert files == ["bending_stiffness.csv", "chord_stiffness.csv",
+                     "figures/bending_stiffness.png", "figures/chord_stiffness.png",
+                     "pole_curves.json", "result.json"]
+    meta = json.loads((out / "result.json").read_text())
+    assert meta["kind"] == "pole-curves"
+    s = json.loads((out / "pole_curves.json").read_text())
+    assert s["pole"]["axial_stiffness_N"] == 3e5 and len(s["chord_stiffness"]) == 3
+    ch = read_csv(out / "chord_stiffness.csv")
+    assert set(ch["moment_Nm"]) == {-200.0, 0.0, 300.0}
+    bd = read_csv(out / "bending_stiffness.csv")
+    assert set(bd["normal_force_N"]) == {0.0, 500.0, 1500.0}
+    # nothing overwritten without --force; bad input is one line, exit 2
+    assert main(argv) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert main(["pole-curves", "--stiffness", "2000", "--length", "4.2", "--forces", "-5",
+                 "--out", str(tmp_path / "x")]) == 2
+    assert "--forces" in capsys.readouterr().err and not (tmp_path / "x").exists()

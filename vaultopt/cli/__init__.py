@@ -10,6 +10,7 @@ import sys
 
 from vaultopt._version import __version__
 from vaultopt.cli import optimise as cli_optimise
+from vaultopt.cli import pole_curves as cli_pole_curves
 from vaultopt.cli import report as cli_report
 from vaultopt.cli import simulate as cli_simulate
 from vaultopt.cli.errors import UserError
@@ -22,6 +23,7 @@ EXAMPLES = {
     "optimise": "example:\n  vaultopt optimise problems/reijne2016.toml --out results/reijne2016",
     "compare": "example:\n  vaultopt compare results/reijne2016 results/reijne2016-handtuned --out results/compare",
     "export": "example:\n  vaultopt export results/reijne2016 --rate 100",
+    "pole-curves": "example:\n  vaultopt pole-curves --stiffness 2522 --length 4.57 --out results/reijne2016-pole-curves",
 }
 
 
@@ -38,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
         return sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES[name],
                               formatter_class=argparse.RawDescriptionHelpFormatter)
 
-    for module in (cli_simulate, cli_optimise, cli_report):  # each command in its module
+    for module in (cli_simulate, cli_optimise, cli_report, cli_pole_curves):  # each command in its module
         module.register(add)
     return p
 
