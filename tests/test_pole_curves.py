@@ -101,11 +101,11 @@ def test_compressive_range_ends_as_documented(chord_curves):
     assert pos["normal_force_ratio"][0] < 1e-4                       # Rn -> 0 at the edge
     neg = chord_curves.curve(0)
     assert neg["chord_stiffness_ratio"][0] < -100                     # the turning point
-    # delta / L = 0.05, M = +-200 N m: the thesis's "twenty percent either side" (5.1, for its
-    # pole); for the reference pole 14-16 %
-    c = pc.chord_stiffness_curves(POLE, [-200.0, 0.0, 200.0], [0.05])
+    # thesis 5.1: B = 2022 N m^2, L = 4.57 m, M = 200 N m, delta / L = 0.05 "gives a twenty
+    # percent difference either above or below the normal force for zero moment"
+    c = pc.chord_stiffness_curves(PoleProperties(2022.0, L), [-200.0, 0.0, 200.0], [0.05])
     lo, mid, hi = (c.curve(i)["normal_force_N"][0] for i in range(3))
-    assert 0.13 < lo / mid - 1 < 0.17 and 0.13 < 1 - hi / mid < 0.17
+    assert 0.19 < lo / mid - 1 < 0.21 and 0.19 < 1 - hi / mid < 0.21
 
 
 def test_axial_compliance_shifts_the_chord_only():
