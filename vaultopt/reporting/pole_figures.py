@@ -98,8 +98,8 @@ def bending_stiffness_figure(curves: Curves) -> Figure:
         if not c["curve"].size:
             continue
         th = c["top_rotation_rad"]
-        ax.plot(th, c["moment_ratio"], color=colors[i],
-                label=f"Rn = {info['normal_force_ratio']:.2f} P_E ({info['normal_force_N']:.0f} N)")
+        lab = f"Rn = {info['normal_force_ratio']:.2f} P_E ({info['normal_force_N']:.0f} N)"
+        ax.plot(th, c["moment_ratio"], color=colors[i], label=lab)
         k = info["linear_stiffness_Nmprad"] * props.length / props.stiffness
         tl = np.array([0.0, 0.6 if abs(k) < 3.0 else 0.6 * 3.0 / abs(k)])
         ax.plot(tl, k * tl, color="k", ls="--", lw=0.8,
@@ -189,12 +189,13 @@ def envelope_section_html(run, fig: Figure, dpi: int = 110) -> str:
     env = run_envelope(run)
     uri = "data:image/png;base64," + base64.b64encode(figure_bytes(fig, "png", dpi=dpi)).decode()
     text = envelope_sentence(env) if env is not None else "No pole data: no load envelope."
+    where = (f"; the result's <code>{ENVELOPE_FILE}</code> has the numbers"
+             if getattr(run, "result", None) is not None else "")
     return ("<h2>Loads on the pole (what the pole must be designed for)</h2>"
             "<div class='row'><div><img alt='pole load envelope' style='max-height:60mm' "
             f"src='{uri}'></div><div><p class='small'>{html.escape(text)} Each point along the "
             "pole shows the largest load it carries at any moment of the vault (thesis "
-            "figs. 5.3, 5.4); the file <code>pole_envelope.csv</code> of the result has the "
-            "numbers.</p></div></div>")
+            f"figs. 5.3, 5.4){where}.</p></div></div>")
 
 
 def run_envelope_figure(run) -> Figure | None:
