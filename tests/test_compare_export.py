@@ -261,7 +261,7 @@ def test_report_contains_the_numbers_of_its_solution(exported, runs):
     # simplifications in plain language, figures embedded
     for words in ("No energy is lost", "two rigid parts", "no mass"):
         assert words in html
-    assert html.count("data:image/png;base64,") == 2
+    assert html.count("data:image/png;base64,") == 3   # vault, torques, pole load envelope
     # robustness: re-simulated numbers in the report and the CSV agree
     head, body = _read_csv((out / "robustness.csv").read_text())
     assert len(body) == 9 and body[0][0] == "nominal"

@@ -20,6 +20,7 @@ from scipy.optimize import brentq, root
 
 from vaultopt.cli import main
 from vaultopt.model.pole import PoleProperties, PoleSolver
+from vaultopt.reporting import export as ex
 from vaultopt.reporting import pole_figures as pf
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.runs import load_run
@@ -330,3 +331,28 @@ def test_cli_pole_curves(tmp_path, capsys):
     assert main(["pole-curves", "--stiffness", "2000", "--length", "4.2", "--forces", "-5",
                  "--out", str(tmp_path / "x")]) == 2
     assert "--forces" in capsys.readouterr().err and not (tmp_path / "x").exists()
+
+
+# ============================================================================ in results and export
+def test_simulate_writes_the_envelope_and_export_shows_it(tmp_path):
+    """`vaultopt simulate` writes pole_envelope.csv (its maximum: the summary's largest bending
+    moment); `vaultopt export` draws it and quotes it in the report; an older result without
+    the file gets it computed from its trajectory."""
+    out = tmp_path / "sim"
+    assert main(["simulate", str(ROOT / "problems" / "reijne2016.toml"), "--out", str(out)]) == 0
+    env = read_csv(out / pc.ENVELOPE_FILE)
+    assert list(env) == list(pc.ENVELOPE_COLUMNS) and env["s_m"].size == pc.ENVELOPE_SAMPLES
+    summary = json.loads((out / "summary.json").read_text())
+    assert pc.ENVELOPE_FILE in json.loads((out / "result.json").read_text())["files"]
+    exact = summary["max_bending_moment_Nm"]
+    assert 0 <= 1 - np.max(env["max_bending_moment_Nm"]) / exact < 1.3e-4
+    run = load_run(out)
+    files = ex.export_files([run], robustness=False, animation=False, vector=None,
+                            baseline=False)
+    _png_ok(files["figures/pole_envelope.png"])
+    assert "Loads on the pole" in files["report.html"]
+    assert f"bending moment {np.max(env['max_bending_moment_Nm']):.0f} N m" in files["report.html"]
+    (out / pc.ENVELOPE_FILE).unlink()                           # a result from before the file
+    again = pf.run_envelope(load_run(out))
+    np.testing.assert_allclose(again.columns["max_bending_moment_Nm"],
+                               env["max_bending_moment_Nm"], rtol=1e-12, atol=1e-9)

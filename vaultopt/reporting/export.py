@@ -27,6 +27,7 @@ import numpy as np
 from vaultopt.results import store as res_io
 from vaultopt.model.constants import GROUND_Y
 from vaultopt.reporting import figures as fg
+from vaultopt.reporting import pole_figures as pf
 from vaultopt.reporting import report as rp
 from vaultopt.reporting.phases import phase_events, phase_of
 from vaultopt.reporting.runs import Run
@@ -194,6 +195,9 @@ def export_files(runs: list[Run], rate: float = DEFAULT_RATE, robustness: bool =
             "com_path": fg.com_path_figure(all_runs)}
     if others:
         figs["vault_comparison"] = fg.vault_diagrams(all_runs)
+    env_fig = pf.run_envelope_figure(main)           # the pole's load envelope (docs/pole.md)
+    if env_fig is not None:
+        figs["pole_envelope"] = env_fig
     files.update(fg.figure_files(figs, "figures", vector=vector))
     if animation:
         say("animation")

@@ -24,6 +24,7 @@ from vaultopt._version import __version__
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
+from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
 from vaultopt.solve.workflows import simulate_problem
 
@@ -464,6 +465,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
     else:
         parts.append(f"<p>{e(robustness_sentence(rob))}</p>")
     parts.append("</div></div>")
+    if "pole_envelope" in figs:                      # the pole's load envelope (docs/pole.md)
+        parts.append(envelope_section_html(run, figs["pole_envelope"]))
     # assumptions
     parts.append("<div class='row'><div><h2>Limits assumed</h2><ul class='small'>")
     parts += [f"<li>{e(s)}</li>" for s in _limits_items(run)]

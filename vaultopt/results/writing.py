@@ -1,7 +1,8 @@
 """The files of a result directory of ``simulate`` and ``optimise``, and reading one back as a
 start for ``optimise --init``.
 
-``simulate``: summary.json, trajectory.csv, torques.csv (when there are torques), problem.toml.
+``simulate``: summary.json, trajectory.csv, torques.csv (when there are torques), problem.toml,
+pole_envelope.csv (the pole's load envelope, docs/pole.md; also in ``optimise``).
 ``optimise``: solution.json, trajectory.csv (the re-simulated optimum), torques.csv,
 problem.toml (as given) and optimal_problem.toml (pole, take-off and torques as optimised).
 """
@@ -15,6 +16,7 @@ from vaultopt.problem.tables import TAKEOFF_KEYS
 from vaultopt.problem.toml_writer import dumps_toml
 from vaultopt.problem.types import Problem
 from vaultopt.results import store
+from vaultopt.solve.pole_curves import ENVELOPE_FILE, envelope_columns
 
 #: after the state and the torques, these trajectory columns come first (all others follow)
 _LEADING = ["chord_m", "chord_ratio", "Rn_N", "Rt_N", "Fx_N", "Fy_N", "com_x_m", "com_y_m",
@@ -57,7 +59,8 @@ def write_simulation(problem: Problem, sim, out_dir, force=False, argv=None,
     """Write the result directory of ``vaultopt simulate`` atomically; returns its path."""
     files = {"summary.json": store.dumps_json(simulation_summary(problem, sim)),
              "trajectory.csv": store.csv_text(trajectory_columns(sim)),
-             "problem.toml": _problem_text(problem)}
+             "problem.toml": _problem_text(problem),
+             ENVELOPE_FILE: store.csv_text(envelope_columns(sim.columns, problem.pole))}
     prof = torques if torques is not None else problem.torques
     if prof is not None:
         files["torques.csv"] = store.csv_text(prof.columns())
@@ -149,7 +152,8 @@ def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None):
              "trajectory.csv": store.csv_text(trajectory_columns(res.sim)),
              "torques.csv": store.csv_text(res.profile.columns()),
              "problem.toml": _problem_text(problem),
-             "optimal_problem.toml": optimal_problem_toml(problem, res)}
+             "optimal_problem.toml": optimal_problem_toml(problem, res),
+             ENVELOPE_FILE: store.csv_text(envelope_columns(res.sim.columns, res.pole))}
     return store.write_result_dir(out_dir, files, force=force, kind="optimise", argv=argv,
                                   extra_meta={"solver": {k: v for k, v in res.stats.items()
                                                          if k != "history"}})
