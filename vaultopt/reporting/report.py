@@ -27,6 +27,7 @@ from vaultopt.model.torques import TorqueProfile
 from vaultopt.reporting.compare import setup_change
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
+from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
 from vaultopt.reporting.text import dominant_sense, num, senses, torque_words
 from vaultopt.solve.limits_check import check_limits
@@ -600,6 +601,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         parts.append(f"<p class='small'>{e(robustness_sentence(rob))}{e(extra)}</p>")
     else:
         parts.append(f"<p>{e(robustness_sentence(rob))}</p>")
+    if "pole_envelope" in figs:                      # the pole's load envelope (docs/pole.md)
+        parts.append(envelope_section_html(run, figs["pole_envelope"]))
     # simplifications, two columns
     parts.append("<h2>What the model leaves out</h2><ul class='small cols'>")
     parts += [f"<li>{e(s)}</li>" for s in SIMPLIFICATIONS]
