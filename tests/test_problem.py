@@ -334,13 +334,62 @@ def test_array_of_tables_syntax(tmp_path):
     assert load_problem(f) == load_problem(SHIPPED)
 
 
+# ============================================================================ take-off sanity
+CHORD = 4.271227  # m, the take-off chord of the shipped file (0.9346 L)
+
+
+def test_straight_pole_at_takeoff_refused():
+    """A pole already straighter than the release chord at take-off 'released at t = 0.000 s':
+    the take-off chord must be below simulation.release_chord_ratio x pole.length."""
+    d = mutate(base(), "pole.length", CHORD / 0.995)            # chord 0.995 L
+    assert_msg(error_of(d), "takeoff", "the take-off chord 4.2712 m (0.9950 L) must be below the "
+               "release chord simulation.release_chord_ratio x pole.length = 0.99 x")
+    d = mutate(base(), "simulation.release_chord_ratio", 0.93)  # chord 0.9346 L
+    assert_msg(error_of(d), "simulation.release_chord_ratio", "must be below the release chord")
+    assert problem_from_dict(mutate(base(), "pole.length", CHORD / 0.985)).pole.length > CHORD
+
+
+@pytest.mark.parametrize("y, part", [
+    (1.2, "the distal end of segment 'body' (athlete.segments[1]) is at y = -0.136 m"),
+    (0.5, "the distal end of segment 'body' (athlete.segments[1]) is at y = -0.836 m"),
+])
+def test_athlete_below_ground_refused(y, part):
+    """Every segment end and centre of mass at take-off at or above ground (y = 0.20 m)."""
+    d = mutate(base(), "takeoff.y", y)
+    d["pole"]["length"] = 6.0   # the chord checks pass, only the ground fails
+    assert_msg(error_of(d), "takeoff", "the athlete is below ground at take-off: " + part)
+    assert "below ground level y = 0.20 m" in str(error_of(d))
+
+
+def test_feet_just_above_ground_accepted():
+    # body distal end of the shipped take-off at y = 0.384 m; lowering by 0.18 m keeps it above
+    p = problem_from_dict(mutate(base(), "takeoff.y", 1.72 - 0.18))
+    assert p.takeoff.y == pytest.approx(1.54)
+
+
+@pytest.mark.parametrize("path, value, key", [
+    ("takeoff.phi", 23.0, "takeoff.phi"),
+    ("takeoff.phi", -7.0, "takeoff.phi"),
+    ("takeoff.theta", 180.0, "takeoff.theta"),
+])
+def test_angles_in_degrees_refused(path, value, key):
+    assert_msg(error_of(mutate(base(), path, value)), key, "angles are in radians")
+
+
+def test_angles_in_degrees_refused_per_joint():
+    d = three_segments()
+    d["takeoff"]["theta"] = [0.0, 90.0]
+    assert_msg(error_of(d), "takeoff.theta[1]", "90.0 rad is more than a full turn: angles are "
+               "in radians (for 90.0 degrees write 1.5708)")
+
+
 # ============================================================================ chains (> 2 segments)
 def three_segments() -> dict:
     d = base()
     d["athlete"]["segments"] = [
         {"name": "arms", "mass": 20.0, "inertia": 2.96, "length": 0.75, "com": 0.40},
         {"name": "trunk", "mass": 30.0, "inertia": 1.5, "length": 0.7, "com": 0.35},
-        {"name": "legs", "mass": 20.0, "inertia": 1.8, "length": 0.9, "com": 0.40},
+        {"name": "legs", "mass": 20.0, "inertia": 1.8, "length": 0.6, "com": 0.40},
     ]
     d["takeoff"]["theta"] = [0.0, 0.1]
     d["takeoff"]["dtheta"] = [0.0, -0.2]
@@ -495,6 +544,9 @@ def test_torques_file_in_problem(tmp_path, profile):
     d["torques"] = {"file": "fig.csv"}
     p = problem_from_dict(d, tmp_path / "case.toml")
     assert p.torques == profile
+    # the files it was read from: never replaced by an output directory (--force)
+    assert p.input_files == (str(tmp_path / "case.toml"), str(tmp_path / "fig.csv"))
+    assert problem_from_dict(base()).input_files == ()
     d["torques"] = {"file": "fig.csv", "time": [0.0]}
     assert_msg(error_of(d, str(tmp_path / "case.toml")), "torques.time",
                "not allowed together with torques.file", file=str(tmp_path / "case.toml"))

@@ -15,7 +15,8 @@ from typing import Mapping
 
 import numpy as np
 
-from vaultopt.model.athlete import Segment
+from vaultopt.model.athlete import Chain, Segment
+from vaultopt.model.constants import GROUND_Y
 from vaultopt.model.pole import PoleProperties
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem.tables import (LIMITS, OBJECTIVE_TABLE, OPTIMISATION, SIMULATION,
@@ -85,10 +86,52 @@ def _parse_takeoff(d, n_segments: int) -> Takeoff:
     theta = t.per_joint("theta", n_segments - 1)
     vx, vy, dphi = t.number("vx"), t.number("vy"), t.number("dphi")
     dtheta = t.per_joint("dtheta", n_segments - 1)
+    for key, v in [("phi", phi)] + _indexed("theta", theta):
+        if abs(v) > 2 * math.pi:
+            raise Bad(t.k(key), f"{v!r} rad is more than a full turn: angles are in radians "
+                                f"(for {v!r} degrees write {math.radians(v):.4f})")
     return Takeoff(x, y, phi, theta, vx, vy, dphi, dtheta)
 
 
-def _parse_torques(d, n_joints: int, base_dir: str) -> TorqueProfile:
+def _indexed(key: str, v) -> list:
+    """[(key, value)] of a per-joint value: one pair for a float, key[i] for a tuple."""
+    return [(f"{key}[{i}]", x) for i, x in enumerate(v)] if isinstance(v, tuple) else [(key, v)]
+
+
+def _check_release_chord(chord: float, pole: PoleProperties, sim: Simulation, given: bool):
+    """The pole must bend first: the take-off chord below the release chord (else the
+    simulation 'releases' at t = 0 with a straight pole)."""
+    ratio = sim.release_chord_ratio
+    if not chord < ratio * pole.length:
+        raise Bad("simulation.release_chord_ratio" if given else "takeoff",
+                  f"the take-off chord {chord:.4f} m ({chord / pole.length:.4f} L) must be "
+                  f"below the release chord simulation.release_chord_ratio x pole.length = "
+                  f"{ratio:g} x {pole.length:g} m = {ratio * pole.length:.4f} m (the pole "
+                  f"would be released straight at take-off)")
+
+
+def _check_above_ground(athlete: Athlete, takeoff: Takeoff):
+    """Every segment end and centre of mass, and the whole-body CoM, at or above ground at
+    take-off (the model's geometry, ``model.athlete.Chain``); the lowest point is reported."""
+    chain = Chain(athlete.segments)
+    q = [float(v) for v in takeoff.q]
+    pts = chain.points(q)
+    where = [("the hands", pts["hands"]),
+             ("the whole-body centre of mass", chain.com(q))]
+    for j, seg in enumerate(athlete.segments):
+        what = f"segment '{seg.name}' (athlete.segments[{j}])"
+        where += [(f"the centre of mass of {what}", pts["cm"][j]),
+                  (f"the distal end of {what}", pts["distal"][j])]
+    y, what = min((float(p[1]), what) for what, p in where)
+    if y < GROUND_Y - 1e-9:
+        raise Bad("takeoff", f"the athlete is below ground at take-off: {what} is at "
+                             f"y = {y:.3f} m, below ground level y = {GROUND_Y:.2f} m (from "
+                             f"takeoff.x, takeoff.y, takeoff.phi, takeoff.theta and the segment "
+                             f"lengths)")
+
+
+def _parse_torques(d, n_joints: int, base_dir: str) -> tuple[TorqueProfile, str | None]:
+    """The profile of [torques] and the CSV file it was read from (None: inline)."""
     mk = [f"M{k}" for k in range(1, n_joints + 1)]
     t = Table(d, "torques", ["time", *mk, "file"])
     if "file" in t:
@@ -98,7 +141,7 @@ def _parse_torques(d, n_joints: int, base_dir: str) -> TorqueProfile:
         fname = t.string("file", nonempty=True)
         path = fname if os.path.isabs(fname) else os.path.join(base_dir, fname)
         try:
-            return load_torques_csv(path, n_joints=n_joints)
+            return load_torques_csv(path, n_joints=n_joints), path
         except ProblemError as e:
             raise Bad("torques.file", str(e)) from None
     time = t.numbers("time", min_len=1)
@@ -110,7 +153,7 @@ def _parse_torques(d, n_joints: int, base_dir: str) -> TorqueProfile:
             raise Bad(t.k(name), f"must have the same length as torques.time ({len(time)}) "
                                   f"(got {len(m)})")
         cols.append(m)
-    return TorqueProfile(np.array(time), np.column_stack(cols))
+    return TorqueProfile(np.array(time), np.column_stack(cols)), None
 
 
 def read_setting(t: Table, s: Setting, n_joints: int = 2):
@@ -220,15 +263,20 @@ def _build(d, file: str, source_text: str | None) -> Problem:
         raise Bad("pole.length", f"{pole.length!r} m is shorter than the take-off chord "
                                   f"{chord:.4f} m (hands at ({hx:.4f}, {hy:.4f}) from "
                                   f"takeoff.x, takeoff.y, takeoff.phi, athlete.segments[0].com)")
+    sd = _section(top, "simulation", False)
+    simulation = _parse_simulation(sd)
+    _check_release_chord(chord, pole, simulation, sd is not None and "release_chord_ratio" in sd)
+    _check_above_ground(athlete, takeoff)
     td = _section(top, "torques", False)
     base_dir = os.path.dirname(file) if not file.startswith("<") else ""
-    torques = None if td is None else _parse_torques(td, athlete.n_joints, base_dir)
-    simulation = _parse_simulation(_section(top, "simulation", False))
+    torques, torques_file = (None, None) if td is None else _parse_torques(td, athlete.n_joints,
+                                                                           base_dir)
     limits = parse_limits(_section(top, "limits", False), athlete.n_joints)
     optimisation = _parse_optimisation(_section(top, "optimisation", False), limits, chord)
     return Problem(name=name, description=description, athlete=athlete, pole=pole,
                    takeoff=takeoff, torques=torques, simulation=simulation, limits=limits,
-                   optimisation=optimisation, path=file, source_text=source_text)
+                   optimisation=optimisation, path=file, source_text=source_text,
+                   torques_file=torques_file)
 
 
 def problem_from_dict(d: Mapping, path: str | os.PathLike = "<dict>", *,

@@ -185,8 +185,8 @@ class Optimisation:
 
 @dataclass(frozen=True)
 class Problem:
-    """A validated problem. ``path`` (the file, or "<dict>") and ``source_text`` (the TOML text,
-    None when built from a dict) are not part of equality.
+    """A validated problem. ``path`` (the file, or "<dict>"), ``source_text`` (the TOML text,
+    None when built from a dict) and ``torques_file`` are not part of equality.
 
     To change a problem and re-validate it, edit ``problem.to_dict()`` and call
     ``problem_from_dict``; ``dataclasses.replace`` does not validate.
@@ -203,6 +203,15 @@ class Problem:
     optimisation: Optimisation
     path: str = field(default="<dict>", compare=False)
     source_text: str | None = field(default=None, compare=False, repr=False)
+    #: the CSV file of ``[torques] file``, as read (None: torques inline or none)
+    torques_file: str | None = field(default=None, compare=False, repr=False)
+
+    @property
+    def input_files(self) -> tuple[str, ...]:
+        """The files this problem was read from: the problem file and its torques file (none
+        for a problem built from a dict)."""
+        return tuple(f for f in (self.path, self.torques_file)
+                     if f is not None and not f.startswith("<"))
 
     @property
     def n_joints(self) -> int:
