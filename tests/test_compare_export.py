@@ -178,7 +178,8 @@ def test_compare_refuses_to_overwrite(res, tmp_path, capsys):
     (out / "keep.txt").write_text("mine")
     rc = main(["compare", str(res / "alt"), str(res / "hand"), "--out", str(out)])
     assert rc == 2
-    assert "already exists; not overwritten (use --force" in capsys.readouterr().err
+    # not a directory vaultopt wrote: refused even with --force (tests/test_safety.py)
+    assert "not replaced: it is not a result directory vaultopt wrote" in capsys.readouterr().err
     assert (out / "keep.txt").read_text() == "mine"
     assert main(["compare", "--labels", "a,b", str(res / "alt")]) == 2
     assert "at least two" in capsys.readouterr().err

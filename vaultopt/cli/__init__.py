@@ -1,20 +1,27 @@
 """Command line: ``vaultopt simulate | pole | optimise | compare | export``.
 
-Parsing and printing only; the work is in workflows.py. Errors in the user's input end with one
-line on stderr naming the file, the key and the problem, exit status 2, and nothing written.
+Parsing and printing only; the work is in the layers below. Errors in the user's input end with
+one line on stderr naming the file, the key and the problem, exit status 2, and nothing written.
+SIGINT and SIGTERM stop any command with one line, exit status 130 / 143, nothing written and an
+earlier result left as it was (``vaultopt._interrupt``; the result directory is swapped in
+atomically by ``vaultopt.results.store``).
 """
 from __future__ import annotations
 
 import argparse
+import os
+import signal
 import sys
+import threading
 
+from vaultopt._interrupt import Interrupted, handle_signals, requested
 from vaultopt._version import __version__
 from vaultopt.cli import optimise as cli_optimise
 from vaultopt.cli import report as cli_report
 from vaultopt.cli import simulate as cli_simulate
 from vaultopt.cli.errors import UserError
 from vaultopt.problem.validate import ProblemError
-from vaultopt.results.store import ResultError
+from vaultopt.results.store import ResultError, abandon_writes, written
 
 EXAMPLES = {
     "simulate": "example:\n  vaultopt simulate problems/reijne2016.toml --out results/reijne2016-handtuned",
@@ -43,20 +50,91 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+#: seconds an interrupted command has to unwind before the process ends without unwinding
+GRACE_S = 1.0
+
+
+class _Stop:
+    """How an interrupted command ends: one line, exit status 128 + signal, nothing written.
+
+    Inside :func:`vaultopt._interrupt.handle_signals` the signal raises ``Interrupted`` in the
+    running code, and the command unwinds (temporary directories removed, an earlier result in
+    place). Code that calls into CasADi can lose that exception (SWIG clears Python errors
+    while it tries overloads), so the first signal also starts a timer: if the command has not
+    ended ``GRACE_S`` later, the timer waits for a result directory being swapped in, removes
+    the temporary ones (``results.store.abandon_writes``), prints the line and ends the
+    process.
+    """
+
+    def __init__(self):
+        self.command = ""
+        self.before = len(written())
+        self.timer = None
+        self.ending = threading.Lock()   # the main thread or the timer: one of them ends
+        self.inner = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+        for s in self.inner:
+            signal.signal(s, self._handler)
+
+    def _handler(self, signum, frame):
+        if self.timer is None:
+            self.timer = threading.Timer(GRACE_S, self._end_now, (signum,))
+            self.timer.daemon = True
+            self.timer.start()
+        self.inner[signum](signum, frame)   # records the signal, raises Interrupted
+
+    def message(self, signum) -> str:
+        new = written()[self.before:]
+        what = f"wrote {new[-1]}/ before it" if new else "nothing written"
+        cmd = f"vaultopt {self.command}" if self.command else "vaultopt"
+        return f"{cmd}: interrupted ({signal.Signals(signum).name}); {what}"
+
+    def end(self, signum) -> int:
+        """The main thread's end of an interrupted command: the exit status."""
+        self.ending.acquire()          # if the timer is ending the process, wait for it
+        if self.timer is not None:
+            self.timer.cancel()
+        print(self.message(signum), file=sys.stderr)
+        return 128 + int(signum)
+
+    def _end_now(self, signum):
+        if not self.ending.acquire(blocking=False):
+            return
+        abandon_writes()
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os.write(2, (self.message(signum) + "\n").encode())
+        os._exit(128 + int(signum))
+
+
 def main(argv=None) -> int:
-    parser = build_parser()
-    a = parser.parse_args(argv)
-    if not getattr(a, "command", None):
-        parser.print_help()
-        return 2
-    try:
-        return a.func(a)
-    except (UserError, ProblemError, ResultError) as exc:
-        print(f"vaultopt {a.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:  # pragma: no cover
-        print("vaultopt: interrupted; nothing written", file=sys.stderr)
-        return 130
+    """Run one command; returns the exit status (0 done, 1 done but failed: no vault / not
+    converged, 2 bad input, 130 / 143 interrupted by SIGINT / SIGTERM: nothing written, an
+    earlier result intact)."""
+    with handle_signals():
+        stop = _Stop()
+        try:
+            parser = build_parser()
+            a = parser.parse_args(argv)
+            if not getattr(a, "command", None):
+                parser.print_help()
+                return 2
+            stop.command = a.command
+            try:
+                return a.func(a)
+            except (UserError, ProblemError, ResultError) as exc:
+                if requested():
+                    return stop.end(requested())
+                print(f"vaultopt {a.command}: error: {exc}", file=sys.stderr)
+                return 2
+        except Interrupted as exc:
+            return stop.end(exc.signum)
+        except Exception:
+            if requested():   # an Interrupted turned into another error inside CasADi
+                return stop.end(requested())
+            raise
 
 
 if __name__ == "__main__":  # pragma: no cover

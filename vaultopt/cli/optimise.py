@@ -5,8 +5,8 @@ import logging
 import sys
 from pathlib import Path
 
-from vaultopt.cli.errors import UserError
 from vaultopt.problem.parse import load_problem
+from vaultopt.results.store import check_out_dir
 from vaultopt.results.writing import init_from_result, write_optimisation
 from vaultopt.solve.optimise import optimise
 
@@ -24,8 +24,7 @@ def register(add):
 def cmd_optimise(a) -> int:
     prob = load_problem(a.problem)
     out = Path(a.out) if a.out else Path("results") / prob.name
-    if out.exists() and not a.force:
-        raise UserError(f"{out}: already exists; not overwritten (use --force to replace it)")
+    check_out_dir(out, a.force, inputs=[*prob.input_files, a.init])
     init = init_from_result(a.init, prob) if a.init else None
     if not a.quiet:   # the optimiser's progress lines (logging, vaultopt.solve.optimise)
         logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)

@@ -12,6 +12,8 @@ from vaultopt.cli.errors import UserError
 from vaultopt.reporting import compare as cmp
 from vaultopt.reporting import export as ex
 from vaultopt.reporting.runs import load_runs
+from vaultopt.results.store import check_out_dir
+from vaultopt.results.writing import input_files
 
 VECTOR_CHOICES = ("svg", "pdf", "none")
 
@@ -26,9 +28,9 @@ def _labels(a, n):
     return labels
 
 
-def _check_out(out: Path, force: bool):
-    if out.exists() and not force:
-        raise UserError(f"{out}: already exists; not overwritten (use --force to replace it)")
+def _check_out(out: Path, force: bool, inputs):
+    """The output-directory rule of every command (results.store.check_out_dir)."""
+    check_out_dir(out, force, inputs=input_files(inputs))
 
 
 def _vector(a):
@@ -40,7 +42,7 @@ def cmd_compare(a) -> int:
         raise UserError("need at least two results (or problem files) to compare")
     out = Path(a.out) if a.out else None
     if out is not None:
-        _check_out(out, a.force)
+        _check_out(out, a.force, a.inputs)
     runs = load_runs(a.inputs, _labels(a, len(a.inputs)))
     table = cmp.comparison_table(runs)
     print(cmp.compare_text(runs, table), end="")
@@ -55,7 +57,7 @@ def cmd_export(a) -> int:
         raise UserError(f"--rate: must be > 0 and <= 10000 Hz (got {a.rate:g})")
     runs = load_runs(a.results, _labels(a, len(a.results)))
     out = Path(a.out) if a.out else ex.default_out(runs[0])
-    _check_out(out, a.force)
+    _check_out(out, a.force, a.results)
     t0 = time.perf_counter()
 
     def say(msg):

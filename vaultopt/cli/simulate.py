@@ -8,7 +8,7 @@ from pathlib import Path
 from vaultopt.cli.errors import UserError
 from vaultopt.problem.parse import load_problem
 from vaultopt.problem.torques_csv import load_torques_csv
-from vaultopt.results.store import dumps_json
+from vaultopt.results.store import check_out_dir, dumps_json
 from vaultopt.results.writing import simulation_summary, write_simulation
 from vaultopt.solve.workflows import pole_calculator, simulate_problem
 
@@ -38,10 +38,10 @@ def cmd_simulate(a) -> int:
     prob = load_problem(a.problem)
     torques = load_torques_csv(a.torques, prob.n_joints) if a.torques else None
     out = Path(a.out) if a.out else Path("results") / f"{prob.name}-simulation"
-    if out.exists() and not a.force:
-        raise UserError(f"{out}: already exists; not overwritten (use --force to replace it)")
+    check_out_dir(out, a.force, inputs=[*prob.input_files, *([a.torques] if a.torques else [])])
     sim = simulate_problem(prob, torques)
-    write_simulation(prob, sim, out, force=a.force, argv=sys.argv, torques=torques)
+    write_simulation(prob, sim, out, force=a.force, argv=sys.argv, torques=torques,
+                     inputs=[a.torques] if a.torques else [])
     print(_fmt_summary(simulation_summary(prob, sim)))
     print(f"wrote {out}/ (trajectory.csv, summary.json)")
     return 0
@@ -80,7 +80,8 @@ def register(add):
     s.add_argument("--torques", metavar="CSV", help="torque profile, columns time_s,M1_Nm,M2_Nm")
     s.add_argument("--out", metavar="DIR", help="output directory "
                    "(default results/<name>-simulation)")
-    s.add_argument("--force", action="store_true", help="replace an existing output directory")
+    s.add_argument("--force", action="store_true", help="replace an existing result directory "
+                   "that vaultopt wrote (never an input, a file or the current directory)")
     s.set_defaults(func=cmd_simulate)
 
     s = add("pole", "pole calculator: forces and energy of the elastica at a chord and moment")

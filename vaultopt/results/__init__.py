@@ -1,15 +1,16 @@
 """Result directories: written atomically, never silently overwritten, read back.
 
-``store`` is the directory mechanics (atomic write, marker, CSV and JSON text, load);
-``writing`` the files of ``simulate`` and ``optimise`` results.
+``store`` is the directory mechanics (the output-directory rule, atomic write, marker, CSV and
+JSON text, load); ``writing`` the files of ``simulate`` and ``optimise`` results.
 """
-from vaultopt.results.store import (MARKER, Result, ResultError, csv_text, dumps_json,
-                                    load_result, read_csv, versions, write_result_dir)
-from vaultopt.results.writing import (init_from_result, optimisation_solution,
+from vaultopt.results.store import (KINDS, MARKER, Result, ResultError, abandon_writes,
+                                    check_out_dir, csv_text, dumps_json, load_result, read_csv,
+                                    versions, write_result_dir, written)
+from vaultopt.results.writing import (init_from_result, input_files, optimisation_solution,
                                       simulation_summary, trajectory_columns, write_optimisation,
                                       write_simulation)
 
-__all__ = ["MARKER", "Result", "ResultError", "csv_text", "dumps_json", "load_result",
-           "read_csv", "versions", "write_result_dir", "init_from_result",
-           "optimisation_solution", "simulation_summary", "trajectory_columns",
-           "write_optimisation", "write_simulation"]
+__all__ = ["KINDS", "MARKER", "Result", "ResultError", "abandon_writes", "check_out_dir",
+           "csv_text", "dumps_json", "load_result", "read_csv", "versions", "write_result_dir",
+           "written", "init_from_result", "input_files", "optimisation_solution",
+           "simulation_summary", "trajectory_columns", "write_optimisation", "write_simulation"]

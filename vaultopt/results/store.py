@@ -4,10 +4,13 @@ A result directory holds ``result.json`` (kind, command line, versions, timestam
 file as used (``problem.toml``), and the kind's files: ``summary.json`` + ``trajectory.csv`` for
 ``simulate``; ``solution.json`` + ``trajectory.csv`` + ``torques.csv`` for ``optimise``.
 It is built in a temporary directory beside the target and renamed into place, so an interrupted
-run leaves nothing half-written.
+run leaves nothing half-written. :func:`check_out_dir` is the one rule of what may be written
+and what ``--force`` may replace (only a directory vaultopt wrote, never an input, a plain file
+or the current directory); every command checks it before working.
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -15,14 +18,18 @@ import math
 import os
 import platform
 import shutil
+import signal
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from vaultopt._interrupt import Interrupted
+from vaultopt._interrupt import check as check_interrupt
 from vaultopt._version import __version__
 
 MARKER = "result.json"
@@ -113,50 +120,297 @@ def read_csv(path) -> dict:
     return out
 
 
-def write_result_dir(out_dir, files: dict, force: bool = False, kind: str = "result",
-                     argv=None, extra_meta=None) -> Path:
-    """Write ``files`` (name -> str or bytes) into ``out_dir`` atomically.
+#: the kinds of directory vaultopt writes (``kind`` in result.json); only these are replaced
+KINDS = ("simulate", "optimise", "compare", "export")
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+_written: list[Path] = []
+#: held while a result directory is built and swapped in; abandon_writes() takes it for good
+_writing = threading.RLock()
+_building: set[Path] = set()
 
-    Raises ResultError if ``out_dir`` exists and ``force`` is false. The directory is built in
-    a temporary sibling and renamed into place; with ``force`` the old one is replaced only once
-    the new one is complete.
+
+def written() -> list[Path]:
+    """The result directories this process has put in place so far, in order (the command line
+    uses it to say what an interrupted run did write)."""
+    return list(_written)
+
+
+def abandon_writes() -> None:
+    """Give up writing, for a process about to end without unwinding (the command line's last
+    resort when an interrupt is not honoured in time): waits for a directory being swapped in,
+    removes this process's temporary directories and blocks every later write. Call it from
+    another thread than the one writing; it does not return the lock."""
+    _writing.acquire()
+    for tmp in list(_building):
+        shutil.rmtree(tmp, ignore_errors=True)
+    _building.clear()
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    """Whether ``path`` is ``folder`` or lies inside it (both resolved)."""
+    return path == folder or folder in path.parents
+
+
+def _listed_files(d: Path, marker_text: str):
+    """The files result.json says vaultopt wrote in ``d`` (relative POSIX paths), or a reason
+    why ``d`` is not a directory vaultopt wrote."""
+    try:
+        meta = json.loads(marker_text)
+    except json.JSONDecodeError:
+        return None, f"its {MARKER} is not vaultopt's (not JSON)"
+    kind = meta.get("kind") if isinstance(meta, dict) else None
+    if kind not in KINDS:
+        return None, f"its {MARKER} is not vaultopt's (kind {kind!r})"
+    files = meta.get("files")
+    if not isinstance(files, list) or not all(isinstance(f, str) for f in files):
+        return None, f"its {MARKER} does not list the files vaultopt wrote"
+    return set(files) | {MARKER}, None
+
+
+def _foreign(d: Path, listed: set) -> list[str]:
+    """Entries of ``d`` that are not among the files vaultopt wrote (relative paths)."""
+    dirs = {str(Path(f).parent.as_posix()) for f in listed}
+    dirs = {p for f in dirs for p in [f] + [q.as_posix() for q in Path(f).parents]}
+    out = []
+    for root, subdirs, names in os.walk(d):
+        rel = Path(root).relative_to(d)
+        for n in subdirs:
+            r = (rel / n).as_posix()
+            if r not in dirs or (Path(root) / n).is_symlink():
+                out.append(r + "/")
+        subdirs[:] = [n for n in subdirs if (rel / n).as_posix() in dirs]
+        for n in names:
+            r = (rel / n).as_posix()
+            if r not in listed:
+                out.append(r)
+    return sorted(out)
+
+
+def check_out_dir(out_dir, force: bool = False, inputs=()) -> Path:
+    """The one rule for an output directory; raises :class:`ResultError` if ``out_dir`` may not
+    be written, with a one-line message naming the path and the reason.
+
+    Every command calls it before doing any work (a refusal costs nothing) and
+    :func:`write_result_dir` again before writing. An output directory may be
+
+    * a path that does not exist yet (its nearest existing parent must be a directory), or
+    * with ``force``, a directory that vaultopt wrote: its ``result.json`` has a kind vaultopt
+      writes (simulate, optimise, compare, export) and lists every file in it.
+
+    Never replaced, with or without ``force``: a plain file or a symbolic link, the current
+    directory or a parent of it, a directory that holds any of ``inputs`` (the problem file,
+    torques CSV, ``--init`` directory, compare / export inputs of the command), a directory
+    without vaultopt's ``result.json``, or one that holds anything vaultopt did not write.
+
+    Parameters
+    ----------
+    out_dir : path
+        The output directory.
+    force : bool
+        Whether an existing directory written by vaultopt may be replaced.
+    inputs : iterable of paths
+        The files and directories the command reads.
+
+    Returns
+    -------
+    Path
+        ``out_dir`` as a Path.
     """
     out = Path(out_dir)
-    if out.exists() and not force:
-        raise ResultError(f"{out}: already exists; not overwritten (use --force to replace it)")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+    here = Path.cwd().resolve()
     try:
-        meta = {"kind": kind, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                "command": list(sys.argv if argv is None else argv), "cwd": os.getcwd(),
-                "versions": versions(), "files": sorted(files)}
-        if extra_meta:
-            meta.update(extra_meta)
-        all_files = dict(files)
-        all_files[MARKER] = dumps_json(meta)
-        for name, content in all_files.items():
-            p = tmp / name
-            p.parent.mkdir(parents=True, exist_ok=True)
-            mode = "wb" if isinstance(content, bytes) else "w"
-            with open(p, mode) as fh:
-                fh.write(content)
-                fh.flush()
-                os.fsync(fh.fileno())
-        # mkdtemp makes the directory owner-only; give it the usual permissions
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o777 & ~umask)
-        if out.exists():
+        real = out.resolve()
+    except (OSError, RuntimeError) as exc:  # a symlink loop
+        raise ResultError(f"{out}: cannot be used as an output directory ({exc})") from None
+    refuse = f"{out}: not replaced: "
+    if out.is_symlink():
+        raise ResultError(refuse + "it is a symbolic link (give the directory itself)")
+    if _inside(here, real):
+        what = "the current directory" if real == here else "a parent of the current directory"
+        raise ResultError(refuse + f"it is {what}")
+    for i in inputs:
+        if i is None or str(i).startswith("<"):
+            continue
+        if _inside(Path(i).resolve(), real):
+            same = Path(i).resolve() == real
+            raise ResultError(refuse + (f"it is an input of this command" if same else
+                                        f"it holds an input of this command ({i})"))
+    if not os.path.lexists(out):
+        parent = out.absolute().parent
+        while not parent.exists():
+            parent = parent.parent
+        if not parent.is_dir():
+            raise ResultError(f"{out}: cannot be created: {parent} is a file")
+        return out
+    if not out.is_dir():
+        raise ResultError(refuse + "it is a file, not a result directory vaultopt wrote")
+    marker = out / MARKER
+    try:
+        marker_text = marker.read_text() if marker.is_file() else None
+    except OSError as exc:
+        raise ResultError(refuse + f"its {MARKER} cannot be read ({exc.strerror})") from None
+    if marker_text is None:
+        raise ResultError(refuse + f"it is not a result directory vaultopt wrote (no {MARKER})")
+    listed, why = _listed_files(out, marker_text)
+    if why:
+        raise ResultError(refuse + why)
+    foreign = _foreign(out, listed)
+    if foreign:
+        more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+        raise ResultError(refuse + "it holds files vaultopt did not write ("
+                          + ", ".join(foreign[:3]) + more + ")")
+    if not force:
+        raise ResultError(f"{out}: already exists; not overwritten (use --force to replace it)")
+    return out
+
+
+@contextlib.contextmanager
+def _signals_held():
+    """SIGINT and SIGTERM held back inside: recorded in the list this yields, and handed to the
+    previous handlers on leaving (which raise ``Interrupted`` under the command line), so that
+    renames and clean-ups are not cut in half.
+
+    Python runs signal handlers in the main thread only, so in other threads nothing needs
+    holding back. (Blocking the signals with ``pthread_sigmask`` would not do: the process's
+    other threads, e.g. the BLAS threads, still receive them.)
+    """
+    held: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield held
+        return
+
+    def hold(signum, frame):
+        held.append(signum)
+
+    old = {}
+    try:
+        for s in _SIGNALS:
+            old[s] = signal.signal(s, hold)
+        yield held
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if held:
+            _deliver(held[0], old.get(held[0]))
+
+
+def _deliver(signum: int, handler) -> None:
+    """Hand a held-back signal to the handler it would have reached."""
+    if callable(handler):
+        handler(signum, None)
+    elif handler == signal.SIG_DFL:
+        signal.raise_signal(signum)   # the default: end the process (SIGTERM) as it would
+
+
+def _put_in_place(tmp: Path, out: Path) -> None:
+    """Rename the complete ``tmp`` to ``out``, replacing an old ``out`` (checked by
+    :func:`check_out_dir`). With the signals held back: a signal that came in during the swap
+    undoes it (the old directory back in place, ``tmp`` left for the caller to remove) before
+    it is delivered."""
+    undone = None
+    with _signals_held() as held:
+        check_interrupt()  # a signal recorded while CasADi swallowed its exception
+        old = None
+        if os.path.lexists(out):
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=out.parent))
             old.rmdir()
             os.rename(out, old)
+        try:
             os.rename(tmp, out)
-            shutil.rmtree(old, ignore_errors=True)
+        except OSError:
+            if old is not None:
+                os.rename(old, out)
+            raise
+        if held:                   # undo: nothing written, the old directory intact
+            undone = held[0]
+            os.rename(out, tmp)
+            if old is not None:
+                os.rename(old, out)
         else:
-            os.rename(tmp, out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+            _written.append(out)
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+    # leaving the block delivered the signal; if its handler did not raise, say so here
+    if undone:
+        raise Interrupted(undone)
+
+
+def _remove_empty(dirs) -> None:
+    """Remove the directories made for a result that was not written (deepest first)."""
+    for d in dirs:
+        try:
+            d.rmdir()
+        except OSError:
+            break
+
+
+def write_result_dir(out_dir, files: dict, force: bool = False, kind: str | None = None,
+                     argv=None, extra_meta=None, inputs=()) -> Path:
+    """Write ``files`` (name -> str or bytes) into ``out_dir`` atomically.
+
+    ``out_dir`` must pass :func:`check_out_dir` (``force``, ``inputs``); otherwise
+    :class:`ResultError` and nothing is touched. The directory is built in a temporary sibling
+    and renamed into place; with ``force`` the old one is replaced only once the new one is
+    complete. An interrupt (SIGINT, SIGTERM) at any moment leaves either the old directory or
+    the new one, never a mixture, and no temporary directory.
+
+    Parameters
+    ----------
+    out_dir : path
+    files : dict
+        Relative file name (POSIX, may contain "/") -> text or bytes.
+    force : bool
+        Replace an existing result directory vaultopt wrote.
+    kind : str
+        One of :data:`KINDS`; recorded in result.json.
+    argv : list of str, optional
+        The command line recorded in result.json (default ``sys.argv``).
+    extra_meta : dict, optional
+        Further entries of result.json.
+    inputs : iterable of paths
+        Files and directories the result was made from (never replaced).
+    """
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS} (got {kind!r})")
+    out = check_out_dir(out_dir, force=force, inputs=inputs)
+    made = [d for d in [out.parent, *out.parent.parents] if not d.exists()]  # deepest first
+    meta = {"kind": kind, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "command": list(sys.argv if argv is None else argv), "cwd": os.getcwd(),
+            "versions": versions(), "files": sorted(files)}
+    if extra_meta:
+        meta.update(extra_meta)
+    all_files = dict(files)
+    all_files[MARKER] = dumps_json(meta)
+    with _writing:
+        with _signals_held():
+            try:
+                out.parent.mkdir(parents=True, exist_ok=True)
+                tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=out.parent))
+            except OSError as exc:
+                _remove_empty(made)
+                raise ResultError(f"{out}: cannot be created ({exc.strerror or exc})") from None
+            _building.add(tmp)
+        try:
+            for name, content in all_files.items():
+                p = tmp / name
+                p.parent.mkdir(parents=True, exist_ok=True)
+                mode = "wb" if isinstance(content, bytes) else "w"
+                with open(p, mode) as fh:
+                    fh.write(content)
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            # mkdtemp makes the directory owner-only; give it the usual permissions
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(tmp, 0o777 & ~umask)
+            _put_in_place(tmp, out)
+        except BaseException:
+            with _signals_held():
+                shutil.rmtree(tmp, ignore_errors=True)
+                _remove_empty(made)
+            raise
+        finally:
+            _building.discard(tmp)
     return out
 
 

@@ -7,13 +7,17 @@ problem.toml (as given) and optimal_problem.toml (pole, take-off and torques as 
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.model.vault import state_names
+from vaultopt.problem.parse import load_problem
 from vaultopt.problem.tables import TAKEOFF_KEYS
 from vaultopt.problem.toml_writer import dumps_toml
 from vaultopt.problem.types import Problem
+from vaultopt.problem.validate import ProblemError
 from vaultopt.results import store
 
 #: after the state and the torques, these trajectory columns come first (all others follow)
@@ -53,7 +57,7 @@ def _problem_text(problem: Problem) -> str:
 
 
 def write_simulation(problem: Problem, sim, out_dir, force=False, argv=None,
-                     torques: TorqueProfile | None = None):
+                     torques: TorqueProfile | None = None, inputs=()):
     """Write the result directory of ``vaultopt simulate`` atomically; returns its path."""
     files = {"summary.json": store.dumps_json(simulation_summary(problem, sim)),
              "trajectory.csv": store.csv_text(trajectory_columns(sim)),
@@ -61,7 +65,8 @@ def write_simulation(problem: Problem, sim, out_dir, force=False, argv=None,
     prof = torques if torques is not None else problem.torques
     if prof is not None:
         files["torques.csv"] = store.csv_text(prof.columns())
-    return store.write_result_dir(out_dir, files, force=force, kind="simulate", argv=argv)
+    return store.write_result_dir(out_dir, files, force=force, kind="simulate", argv=argv,
+                                  inputs=[*problem.input_files, *inputs])
 
 
 def init_from_result(path, problem: Problem):
@@ -143,7 +148,7 @@ def optimal_problem_toml(problem: Problem, res) -> str:
             "optimised).\n" + dumps_toml(d))
 
 
-def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None):
+def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None, inputs=()):
     """Write the result directory of ``vaultopt optimise`` atomically; returns its path."""
     files = {"solution.json": store.dumps_json(optimisation_solution(problem, res)),
              "trajectory.csv": store.csv_text(trajectory_columns(res.sim)),
@@ -151,5 +156,19 @@ def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None):
              "problem.toml": _problem_text(problem),
              "optimal_problem.toml": optimal_problem_toml(problem, res)}
     return store.write_result_dir(out_dir, files, force=force, kind="optimise", argv=argv,
-                                  extra_meta={"solver": {k: v for k, v in res.stats.items()
+                                  inputs=[*problem.input_files, *inputs], extra_meta={"solver": {k: v for k, v in res.stats.items()
                                                          if k != "history"}})
+
+
+def input_files(paths) -> list[str]:
+    """The files and directories a command reads from its inputs (result directories or
+    problem files, with a problem's ``[torques] file``), for :func:`store.check_out_dir`."""
+    out = []
+    for p in paths:
+        out.append(str(p))
+        if Path(p).is_file() and Path(p).suffix.lower() == ".toml":
+            try:
+                out += load_problem(p).input_files
+            except ProblemError:   # reported when the command reads it
+                pass
+    return out

@@ -1,0 +1,136 @@
+"""SIGINT and SIGTERM at any moment of a command: it ends within about a second with exit status
+130 / 143 and one line, writes nothing, and an earlier result stays byte-identical (issue 9).
+
+The commands run as subprocesses. A launcher says "ready" once Python has imported vaultopt
+(the imports of CasADi, SciPy and Matplotlib take 0.5-1.5 s before vaultopt runs anything), so
+the signals land at known moments of the command itself; one case signals during the imports.
+"""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from vaultopt._interrupt import Interrupted, handle_signals
+from vaultopt.cli import main
+from vaultopt.results import store
+
+ROOT = Path(__file__).resolve().parents[1]
+REF = ROOT / "problems" / "reijne2016.toml"
+LAUNCH = ("import sys, vaultopt.cli as c; sys.stderr.write('ready\\n'); sys.stderr.flush(); "
+          "sys.exit(c.main(sys.argv[1:]))")
+EXIT_WITHIN_S = 2.0
+
+
+def snapshot(path: Path) -> dict:
+    return {p.relative_to(path).as_posix(): (p.read_bytes() if p.is_file() else None)
+            for p in sorted(path.rglob("*"))}
+
+
+@pytest.fixture(scope="module")
+def work(tmp_path_factory):
+    """A slow problem (RK4, 0.2 ms steps: ~6 s of simulation), an earlier simulate result and
+    an earlier export."""
+    d = tmp_path_factory.mktemp("signals")
+    text = REF.read_text()
+    (d / "slow.toml").write_text(text + '\n[simulation]\nmethod = "rk4"\nrk4_step = 0.0002\n')
+    assert main(["simulate", str(REF), "--out", str(d / "sim")]) == 0
+    assert main(["export", str(d / "sim"), "--out", str(d / "export"), "--no-animation",
+                 "--quiet"]) == 0
+    return d
+
+
+def interrupt(args, sig, delay, cwd, ready=True):
+    """Run vaultopt with args, send sig `delay` s after it is ready (imports done), or after
+    it started (ready=False); returns (exit status, seconds from the signal to the exit,
+    stderr)."""
+    cmd = [sys.executable, "-c", LAUNCH, *args] if ready else [sys.executable, "-m",
+                                                                 "vaultopt", *args]
+    p = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        if ready:
+            assert p.stderr.readline() == "ready\n"
+        time.sleep(delay)
+        assert p.poll() is None, "the command ended before the signal"
+        t0 = time.monotonic()
+        p.send_signal(sig)
+        p.wait(timeout=30)
+        elapsed = time.monotonic() - t0
+        return p.returncode, elapsed, p.stderr.read()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        p.stderr.close()
+
+
+def check(work, out, before, rc, elapsed, err, sig, cmd):
+    assert rc == 128 + sig, (rc, err)
+    assert elapsed < EXIT_WITHIN_S, elapsed
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert lines[-1] == f"vaultopt {cmd}: interrupted ({signal.Signals(sig).name}); nothing written"
+    assert "Traceback" not in err, err
+    assert snapshot(out) == before                      # the earlier result, byte for byte
+    hidden = [p.name for p in work.iterdir() if p.name.startswith(".")]
+    assert hidden == [], hidden                         # no temporary directory beside it
+
+
+@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 0.05), (signal.SIGTERM, 0.5),
+                                        (signal.SIGINT, 1.5), (signal.SIGTERM, 1.5)])
+def test_simulate_interrupted(work, sig, delay):
+    out = work / "sim"
+    before = snapshot(out)
+    rc, elapsed, err = interrupt(["simulate", "slow.toml", "--out", "sim", "--force"], sig,
+                                 delay, work)
+    check(work, out, before, rc, elapsed, err, sig, "simulate")
+
+
+@pytest.mark.parametrize("sig, delay", [(signal.SIGINT, 0.5), (signal.SIGTERM, 1.5)])
+def test_export_interrupted(work, sig, delay):
+    out = work / "export"
+    before = snapshot(out)
+    rc, elapsed, err = interrupt(["export", "sim", "--out", "export", "--force"], sig, delay,
+                                 work)
+    check(work, out, before, rc, elapsed, err, sig, "export")
+
+
+def test_signal_while_python_imports(work):
+    """Before vaultopt runs (imports) Python's own handling ends the process: by the signal
+    (shell status 130), nothing written."""
+    out = work / "sim"
+    before = snapshot(out)
+    rc, elapsed, err = interrupt(["simulate", "slow.toml", "--out", "sim", "--force"],
+                                 signal.SIGINT, 0.0, work, ready=False)
+    assert rc in (130, -signal.SIGINT), (rc, err)
+    assert elapsed < EXIT_WITHIN_S
+    assert snapshot(out) == before
+    assert [p.name for p in work.iterdir() if p.name.startswith(".")] == []
+
+
+def test_signal_during_the_swap_undoes_it(tmp_path, monkeypatch):
+    """A signal that arrives while the new directory is renamed into place (held back there)
+    puts the old one back before it is delivered: the earlier result intact, nothing left."""
+    out = tmp_path / "r"
+    store.write_result_dir(out, {"a.txt": "old"}, kind="simulate")
+    before, n_written = snapshot(out), len(store.written())
+    real_rename = os.rename
+    calls = []
+
+    def rename(a, b):
+        real_rename(a, b)
+        calls.append((a, b))
+        if len(calls) == 2:                 # the new directory has just been put in place
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    monkeypatch.setattr(store.os, "rename", rename)
+    with handle_signals():
+        with pytest.raises(Interrupted) as ei:
+            store.write_result_dir(out, {"a.txt": "new"}, force=True, kind="simulate")
+    assert ei.value.exit_status == 143
+    assert snapshot(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
+    assert len(store.written()) == n_written          # "nothing written"
