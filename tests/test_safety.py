@@ -3,18 +3,20 @@
 --force replaces only a directory vaultopt wrote (its result.json, a kind vaultopt writes, and
 nothing else in it); never a plain file, a symbolic link, the current directory or a parent of
 it, or a directory holding an input of the command. A refusal is one line, exit 2, nothing
-touched, and it comes before any work.
+touched, and it comes before any work. Also: no negative zero in CSV and JSON text.
 """
 import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from vaultopt.cli import main
 from vaultopt.cli import optimise as cli_optimise
 from vaultopt.cli import simulate as cli_simulate
-from vaultopt.results.store import ResultError, check_out_dir, write_result_dir
+from vaultopt.results.store import (ResultError, check_out_dir, csv_text, dumps_json,
+                                    write_result_dir)
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = ROOT / "problems" / "reijne2016.toml"
@@ -190,3 +192,14 @@ def test_write_result_dir_applies_the_same_rule(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="kind"):
         write_result_dir("s", {"a.txt": "x"}, kind="notes")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "r"]
+
+
+def test_no_negative_zero_in_csv_or_json():
+    cols = {"a_m": np.array([-0.0, 0.0, -1e-300 * 0, 1.5]), "b_s": [-0.0, np.float32(-0.0),
+                                                                   np.float64(-0.0), -2.0]}
+    text = csv_text(cols)
+    cells = [c for line in text.splitlines()[1:] for c in line.split(",")]
+    assert cells == ["0.0", "0.0", "0.0", "0.0", "0.0", "0.0", "1.5", "-2.0"]
+    js = dumps_json({"x": -0.0, "y": [np.float64(-0.0), -0.5], "z": {"w": np.float32(-0.0)}})
+    assert "-0" not in js.replace("-0.5", "")
+    assert json.loads(js) == {"x": 0.0, "y": [0.0, -0.5], "z": {"w": 0.0}}

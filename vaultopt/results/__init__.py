@@ -7,10 +7,10 @@ from vaultopt.results.store import (KINDS, MARKER, Result, ResultError, abandon_
                                     check_out_dir, csv_text, dumps_json, load_result, read_csv,
                                     versions, write_result_dir, written)
 from vaultopt.results.writing import (init_from_result, input_files, optimisation_solution,
-                                      simulation_summary, trajectory_columns, write_optimisation,
-                                      write_simulation)
+                                      pole_dict, simulation_summary, trajectory_columns,
+                                      write_optimisation, write_simulation)
 
 __all__ = ["KINDS", "MARKER", "Result", "ResultError", "abandon_writes", "check_out_dir",
            "csv_text", "dumps_json", "load_result", "read_csv", "versions", "write_result_dir",
            "written", "init_from_result", "input_files", "optimisation_solution",
-           "simulation_summary", "trajectory_columns", "write_optimisation", "write_simulation"]
+           "pole_dict", "simulation_summary", "trajectory_columns", "write_optimisation", "write_simulation"]

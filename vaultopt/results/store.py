@@ -6,7 +6,8 @@ file as used (``problem.toml``), and the kind's files: ``summary.json`` + ``traj
 It is built in a temporary directory beside the target and renamed into place, so an interrupted
 run leaves nothing half-written. :func:`check_out_dir` is the one rule of what may be written
 and what ``--force`` may replace (only a directory vaultopt wrote, never an input, a plain file
-or the current directory); every command checks it before working.
+or the current directory); every command checks it before working. The files are described key
+by key in docs/results-format.md.
 """
 from __future__ import annotations
 
@@ -72,18 +73,20 @@ def _jsonable(v):
         return int(v)
     if isinstance(v, (float, np.floating)):
         f = float(v)
-        return f if math.isfinite(f) else None
+        return (f + 0.0) if math.isfinite(f) else None   # + 0.0: no negative zero
     if isinstance(v, np.ndarray):
         return _jsonable(v.tolist())
     return v
 
 
 def dumps_json(obj) -> str:
+    """JSON text of results: numpy types as Python ones, NaN and inf as null, -0.0 as 0.0."""
     return json.dumps(_jsonable(obj), indent=2, sort_keys=False) + "\n"
 
 
 def csv_text(columns: dict, names=None) -> str:
-    """CSV text of equal-length columns (header = names, SI units in each name)."""
+    """CSV text of equal-length columns (header = names, SI units in each name); floats exact
+    (``repr``), NaN and inf as empty cells, no negative zero, booleans as 1 / 0."""
     names = list(columns.keys()) if names is None else list(names)
     arrs = [np.asarray(columns[n]) for n in names]
     buf = io.StringIO()
@@ -99,7 +102,7 @@ def _fmt(v):
         return str(v)
     if isinstance(v, (bool, np.bool_)):
         return "1" if v else "0"
-    f = float(v)
+    f = float(v) + 0.0   # + 0.0 turns -0.0 into 0.0
     return repr(f) if math.isfinite(f) else ""
 
 

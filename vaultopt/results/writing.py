@@ -4,6 +4,7 @@ start for ``optimise --init``.
 ``simulate``: summary.json, trajectory.csv, torques.csv (when there are torques), problem.toml.
 ``optimise``: solution.json, trajectory.csv (the re-simulated optimum), torques.csv,
 problem.toml (as given) and optimal_problem.toml (pole, take-off and torques as optimised).
+Every key and column is described in docs/results-format.md.
 """
 from __future__ import annotations
 
@@ -47,9 +48,15 @@ def simulation_summary(problem: Problem, sim) -> dict:
     """summary.json of a simulated vault: outcome, flight, work, pole loads, energies."""
     s = dict(name=problem.name, outcome=sim.outcome, outcome_reason=sim.reason)
     s.update(sim.summary)
-    s["pole"] = {"stiffness_Nm2": problem.pole.stiffness, "length_m": problem.pole.length,
-                 "axial_stiffness_N": problem.pole.axial_stiffness}
+    s["pole"] = pole_dict(problem.pole)
     return s
+
+
+def pole_dict(pole) -> dict:
+    """The ``pole`` entry of summary.json and solution.json: ``stiffness_Nm2`` (N m^2),
+    ``length_m`` (m), ``axial_stiffness_N`` (N, null for an inextensible pole)."""
+    return {"stiffness_Nm2": pole.stiffness, "length_m": pole.length,
+            "axial_stiffness_N": pole.axial_stiffness}
 
 
 def _problem_text(problem: Problem) -> str:
@@ -120,8 +127,7 @@ def optimisation_solution(problem: Problem, res) -> dict:
                resimulated_peak_height_m=s["peak_height_m"], peak_x_m=res.peak_x_m,
                resimulated_peak_x_m=s["peak_x_m"], release_time_s=res.T,
                outcome=sim.outcome, outcome_reason=sim.reason,
-               pole={"stiffness": res.pole.stiffness, "length": res.pole.length,
-                     "axial_stiffness": res.pole.axial_stiffness},
+               pole=pole_dict(res.pole),
                takeoff=takeoff_dict(res.x0, problem.athlete.n_segments),
                objective={"kind": problem.optimisation.objective,
                           "free": list(problem.optimisation.free)},
