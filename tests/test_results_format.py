@@ -2,7 +2,7 @@
 pole keys, every key documented in docs/results-format.md), and replays of a result with its own
 pole, take-off and release time (issue 9)."""
 import json
-import re
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -42,3 +42,40 @@ def test_pole_keys_carry_their_units(dirs):
     assert sol["pole"]["stiffness_Nm2"] == opt.pole.stiffness != 2522.0
     assert load_run(dirs / "opt").pole_properties == opt.pole
     assert load_run(dirs / "sim").pole_properties == vaultopt.load_problem(REF).pole
+
+
+def test_load_result_gives_the_problem(dirs, tmp_path):
+    """Result.problem is the Problem of problem.toml; None, with a note, when unreadable."""
+    r = vaultopt.load_result(dirs / "sim")
+    assert isinstance(r.problem, vaultopt.Problem) and r.notes == []
+    assert r.problem == vaultopt.load_problem(REF)
+    assert vaultopt.load_result(dirs / "opt").problem == vaultopt.load_problem(FREE_POLE)
+    broken = tmp_path / "broken"
+    vaultopt.write_simulation(r.problem, vaultopt.simulate(r.problem), broken, argv=["test"])
+    text = (broken / "problem.toml").read_text()
+    (broken / "problem.toml").write_text(text.replace("stiffness = 2522.0", "stiffness = -1.0"))
+    b = vaultopt.load_result(broken)
+    assert b.problem is None and "pole.stiffness: must be > 0" in b.notes[0]
+    # a torques file that was not copied along: the problem without its [torques], noted
+    i = text.index("[torques]")
+    j = text.index("\n[", i + 1) if "\n[" in text[i + 1:] else len(text)
+    (broken / "problem.toml").write_text(text[:i] + '[torques]\nfile = "gone.csv"\n' + text[j:])
+    b = vaultopt.load_result(broken)
+    assert b.problem is not None and b.problem.torques is None
+    assert "torques.file" in b.notes[0] and "ignored" in b.notes[0]
+
+
+def test_result_json_records_the_code_version(dirs):
+    """The exact code: the git commit of the source tree (and whether it had changes) when
+    vaultopt runs from a git checkout, else "unknown"."""
+    code = json.loads((dirs / "sim" / "result.json").read_text())["code"]
+    assert code["vaultopt"] == vaultopt.__version__
+    head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT / "vaultopt",
+                          capture_output=True, text=True)
+    if head.returncode != 0:   # an installed copy, not a checkout
+        assert code["git_commit"] == "unknown" and code["git_dirty"] is None
+        return
+    assert code["git_commit"] == head.stdout.strip()
+    status = subprocess.run(["git", "status", "--porcelain", "--", "."], cwd=ROOT / "vaultopt",
+                            capture_output=True, text=True).stdout
+    assert code["git_dirty"] == bool(status.strip())

@@ -4,13 +4,13 @@
 JSON text, load); ``writing`` the files of ``simulate`` and ``optimise`` results.
 """
 from vaultopt.results.store import (KINDS, MARKER, Result, ResultError, abandon_writes,
-                                    check_out_dir, csv_text, dumps_json, load_result, read_csv,
-                                    versions, write_result_dir, written)
+                                    check_out_dir, code_version, csv_text, dumps_json,
+                                    load_result, read_csv, versions, write_result_dir, written)
 from vaultopt.results.writing import (init_from_result, input_files, optimisation_solution,
                                       pole_dict, simulation_summary, trajectory_columns,
                                       write_optimisation, write_simulation)
 
 __all__ = ["KINDS", "MARKER", "Result", "ResultError", "abandon_writes", "check_out_dir",
-           "csv_text", "dumps_json", "load_result", "read_csv", "versions", "write_result_dir",
+           "code_version", "csv_text", "dumps_json", "load_result", "read_csv", "versions", "write_result_dir",
            "written", "init_from_result", "input_files", "optimisation_solution",
            "pole_dict", "simulation_summary", "trajectory_columns", "write_optimisation", "write_simulation"]

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import csv
+import functools
 import io
 import json
 import math
@@ -20,6 +21,7 @@ import os
 import platform
 import shutil
 import signal
+import subprocess
 import sys
 import tempfile
 import threading
@@ -32,6 +34,14 @@ import numpy as np
 from vaultopt._interrupt import Interrupted
 from vaultopt._interrupt import check as check_interrupt
 from vaultopt._version import __version__
+from vaultopt.problem.parse import problem_from_dict
+from vaultopt.problem.types import Problem
+from vaultopt.problem.validate import ProblemError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
 
 MARKER = "result.json"
 
@@ -49,6 +59,33 @@ def versions() -> dict:
         out["ipopt"] = _ipopt_version()
     except Exception:  # pragma: no cover - informational only
         out["ipopt"] = "unknown"
+    return out
+
+
+@functools.lru_cache(maxsize=1)
+def code_version() -> dict:
+    """The exact code that runs: ``{"vaultopt": version, "git_commit": ..., "git_dirty": ...}``.
+
+    When the package is imported from a git checkout, ``git_commit`` is ``git rev-parse HEAD``
+    and ``git_dirty`` whether ``git status --porcelain`` lists changes in the package's source
+    tree (``git_changes``: the first 20 of them); otherwise ``git_commit`` is "unknown" and
+    ``git_dirty`` None. Read once per process.
+    """
+    out = {"vaultopt": __version__, "git_commit": "unknown", "git_dirty": None}
+    pkg = Path(__file__).resolve().parents[1]
+
+    def git(*args):
+        return subprocess.run(["git", *args], cwd=pkg, capture_output=True, text=True,
+                              timeout=10, check=True).stdout
+
+    try:
+        git("ls-files", "--error-unmatch", "__init__.py")   # the package is tracked here
+        commit = git("rev-parse", "HEAD").strip()
+        changes = [line for line in git("status", "--porcelain", "--", ".").splitlines()
+                   if line.strip()]
+    except (OSError, subprocess.SubprocessError):
+        return out
+    out.update(git_commit=commit, git_dirty=bool(changes), git_changes=changes[:20])
     return out
 
 
@@ -379,7 +416,7 @@ def write_result_dir(out_dir, files: dict, force: bool = False, kind: str | None
     made = [d for d in [out.parent, *out.parent.parents] if not d.exists()]  # deepest first
     meta = {"kind": kind, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "command": list(sys.argv if argv is None else argv), "cwd": os.getcwd(),
-            "versions": versions(), "files": sorted(files)}
+            "versions": versions(), "code": code_version(), "files": sorted(files)}
     if extra_meta:
         meta.update(extra_meta)
     all_files = dict(files)
@@ -419,7 +456,30 @@ def write_result_dir(out_dir, files: dict, force: bool = False, kind: str | None
 
 @dataclass
 class Result:
-    """A result directory read back: ``kind`` is "simulate" or "optimise"."""
+    """A result directory read back (:func:`load_result`).
+
+    Attributes
+    ----------
+    path : Path
+        The directory.
+    kind : str
+        "simulate" or "optimise".
+    meta : dict
+        result.json: command line, versions, the code version (``meta["code"]``), files.
+    summary : dict
+        summary.json (simulate) or solution.json (optimise); keys in docs/results-format.md.
+    trajectory : dict
+        trajectory.csv as column name -> numpy array (SI units in every name).
+    torques : dict or None
+        torques.csv as columns, when present.
+    problem_text : str or None
+        problem.toml as written.
+    problem : Problem or None
+        problem.toml parsed and validated; None (and a line in ``notes``) when it is missing
+        or cannot be read. A ``[torques] file`` that was not copied along is dropped (noted).
+    notes : list of str
+        What could not be read.
+    """
 
     path: Path
     kind: str
@@ -429,6 +489,8 @@ class Result:
     torques: dict | None = None
     problem_text: str | None = None
     extra: dict = field(default_factory=dict)
+    problem: Problem | None = None
+    notes: list = field(default_factory=list)
 
     @property
     def name(self) -> str:
@@ -436,13 +498,52 @@ class Result:
 
     @property
     def peak_height_m(self) -> float:
+        """Peak CoM height above ground (m): an optimiser's re-simulated value when present."""
         s = self.summary
         v = s.get("resimulated_peak_height_m", s.get("peak_height_m"))
         return float("nan") if v is None else float(v)
 
 
+def _parse_problem(path: Path, text: str | None) -> tuple[Problem | None, list]:
+    """problem.toml of a result directory as a Problem, and notes on what could not be read."""
+    if text is None:
+        return None, [f"{path}: no problem.toml"]
+    file = str(path / "problem.toml")
+    try:
+        d = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        return None, [f"{file}: unreadable ({exc})"]
+    try:
+        return problem_from_dict(d, file, source_text=text), []
+    except ProblemError as exc:
+        if "torques" not in d:
+            return None, [str(exc)]
+        try:
+            p = problem_from_dict({k: v for k, v in d.items() if k != "torques"}, file,
+                                  source_text=text)
+        except ProblemError:
+            return None, [str(exc)]
+        return p, [f"{exc}; its [torques] are ignored"]
+
+
 def load_result(path) -> Result:
-    """Read a result directory written by ``vaultopt simulate`` or ``vaultopt optimise``."""
+    """Read a result directory written by ``vaultopt simulate`` or ``vaultopt optimise``.
+
+    Parameters
+    ----------
+    path : path
+        The result directory.
+
+    Returns
+    -------
+    Result
+        With ``problem`` parsed from problem.toml (None with a note if unreadable).
+
+    Raises
+    ------
+    ResultError
+        Not a result directory of simulate or optimise, or incomplete.
+    """
     p = Path(path)
     if not p.is_dir():
         raise ResultError(f"{p}: not a directory (expected a vaultopt result directory)")
@@ -453,16 +554,22 @@ def load_result(path) -> Result:
         meta = json.loads(marker.read_text())
     except json.JSONDecodeError as exc:
         raise ResultError(f"{marker}: unreadable ({exc})") from None
-    kind = meta.get("kind")
+    kind = meta.get("kind") if isinstance(meta, dict) else None
     summary_file = {"simulate": "summary.json", "optimise": "solution.json"}.get(kind)
     if summary_file is None:
-        raise ResultError(f"{marker}: unknown result kind {kind!r}")
+        what = (f"the output of 'vaultopt {kind}', not a result of 'vaultopt simulate' or "
+                f"'vaultopt optimise'" if kind in KINDS else f"unknown result kind {kind!r}")
+        raise ResultError(f"{marker}: {what}")
     for need in (summary_file, "trajectory.csv"):
         if not (p / need).is_file():
             raise ResultError(f"{p}: incomplete result directory (missing {need})")
-    summary = json.loads((p / summary_file).read_text())
+    try:
+        summary = json.loads((p / summary_file).read_text())
+    except json.JSONDecodeError as exc:
+        raise ResultError(f"{p / summary_file}: unreadable ({exc})") from None
     traj = read_csv(p / "trajectory.csv")
     torques = read_csv(p / "torques.csv") if (p / "torques.csv").is_file() else None
-    prob = (p / "problem.toml").read_text() if (p / "problem.toml").is_file() else None
+    text = (p / "problem.toml").read_text() if (p / "problem.toml").is_file() else None
+    problem, notes = _parse_problem(p, text)
     return Result(path=p, kind=kind, meta=meta, summary=summary, trajectory=traj,
-                  torques=torques, problem_text=prob)
+                  torques=torques, problem_text=text, problem=problem, notes=notes)
