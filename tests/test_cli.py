@@ -42,6 +42,18 @@ def test_simulate_writes_trajectory_and_summary(tmp_path, capsys):
     assert "already exists" in capsys.readouterr().err
 
 
+def test_simulate_without_torques_says_so(tmp_path):
+    """A problem without [torques] and no --torques simulates zero torques: said on stderr."""
+    text = REF.read_text()
+    (tmp_path / "p.toml").write_text(text[:text.index("[torques]")])
+    r = run("simulate", tmp_path / "p.toml", "--out", tmp_path / "out")
+    assert r.returncode == 0, r.stderr
+    assert ("vaultopt simulate: warning: no [torques] in the problem and no --torques: "
+            "simulating zero joint torques") in r.stderr.splitlines()
+    r = run("simulate", REF, "--out", tmp_path / "out2")
+    assert r.returncode == 0 and "warning" not in r.stderr
+
+
 def test_pole_calculator_json():
     r = run("pole", "--stiffness", 2522, "--length", 4.57, "--chord", 0.9 * 4.57, "--moment", 200,
             "--json")

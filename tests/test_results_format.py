@@ -79,3 +79,43 @@ def test_result_json_records_the_code_version(dirs):
     status = subprocess.run(["git", "status", "--porcelain", "--", "."], cwd=ROOT / "vaultopt",
                             capture_output=True, text=True).stdout
     assert code["git_dirty"] == bool(status.strip())
+
+
+# ============================================================================ replays
+def test_simulate_a_result_dir_replays_its_own_vault(dirs, capsys):
+    """`vaultopt simulate RESULT_DIR` of a free-pole optimisation: the optimal pole, take-off
+    and torques, released at the optimal time, give solution.json's re-simulated height."""
+    sol = json.loads((dirs / "opt" / "solution.json").read_text())
+    out = dirs / "replay"
+    assert main(["simulate", str(dirs / "opt"), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "replaying" in printed and "optimal_problem.toml" in printed
+    s = json.loads((out / "summary.json").read_text())
+    assert s["peak_height_m"] == pytest.approx(sol["resimulated_peak_height_m"], abs=1e-3)
+    assert s["release_time_s"] == pytest.approx(sol["release_time_s"], abs=1e-9)
+    assert s["pole"] == sol["pole"]
+    # a simulate result replays too (its problem.toml and torques.csv)
+    assert main(["simulate", str(dirs / "sim"), "--out", str(dirs / "replay-sim")]) == 0
+    again = json.loads((dirs / "replay-sim" / "summary.json").read_text())
+    first = json.loads((dirs / "sim" / "summary.json").read_text())
+    assert again["peak_height_m"] == pytest.approx(first["peak_height_m"], abs=1e-9)
+
+
+def test_torques_of_a_result_refused_on_another_pole(dirs, capsys):
+    """The optimum's torques.csv with the problem file's pole (B 2522 N m^2, L 4.57 m instead of
+    the optimised ones) is another vault: refused in one line, exit 2, nothing written."""
+    out = dirs / "wrong"
+    rc = main(["simulate", str(FREE_POLE), "--torques", str(dirs / "opt" / "torques.csv"),
+               "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and not out.exists()
+    assert "torques.csv: torques of the result" in err[0] and "pole.stiffness" in err[0]
+    assert "pole.length" in err[0] and f"vaultopt simulate {dirs / 'opt'}" in err[0]
+    # with the result's own optimal problem the same torques are fine
+    assert main(["simulate", str(dirs / "opt" / "optimal_problem.toml"), "--torques",
+                 str(dirs / "opt" / "torques.csv"), "--out", str(out)]) == 0
+    # a torques CSV outside any result directory is not checked
+    plain = dirs / "plain.csv"
+    plain.write_text((dirs / "opt" / "torques.csv").read_text())
+    assert main(["simulate", str(FREE_POLE), "--torques", str(plain), "--out",
+                 str(dirs / "plain")]) == 0

@@ -9,7 +9,8 @@ from vaultopt.cli.errors import UserError
 from vaultopt.problem.parse import load_problem
 from vaultopt.problem.torques_csv import load_torques_csv
 from vaultopt.results.store import check_out_dir, dumps_json
-from vaultopt.results.writing import simulation_summary, write_simulation
+from vaultopt.results.writing import (check_torques_origin, replay, simulation_summary,
+                                      write_simulation)
 from vaultopt.solve.workflows import pole_calculator, simulate_problem
 
 
@@ -35,13 +36,29 @@ def _fmt_summary(s: dict) -> str:
 
 
 def cmd_simulate(a) -> int:
-    prob = load_problem(a.problem)
-    torques = load_torques_csv(a.torques, prob.n_joints) if a.torques else None
+    src = Path(a.problem)
+    inputs = []
+    if src.is_dir():   # a result directory: its own problem (and release time) replayed
+        prob, torques = replay(src)
+        inputs.append(src)
+    else:
+        prob, torques = load_problem(src), None
+    if a.torques:
+        torques = load_torques_csv(a.torques, prob.n_joints)
+        check_torques_origin(prob, a.torques)
+        inputs.append(a.torques)
     out = Path(a.out) if a.out else Path("results") / f"{prob.name}-simulation"
-    check_out_dir(out, a.force, inputs=[*prob.input_files, *([a.torques] if a.torques else [])])
+    check_out_dir(out, a.force, inputs=[*prob.input_files, *inputs])
+    if torques is None and prob.torques is None:
+        print("vaultopt simulate: warning: no [torques] in the problem and no --torques: "
+              "simulating zero joint torques", file=sys.stderr)
+    if src.is_dir():
+        how = (f"released at t = {prob.simulation.release_time:.3f} s as optimised"
+               if prob.simulation.release_time is not None else "with its torques.csv")
+        print(f"replaying {src}/ ({Path(prob.path).name}, {how})")
     sim = simulate_problem(prob, torques)
     write_simulation(prob, sim, out, force=a.force, argv=sys.argv, torques=torques,
-                     inputs=[a.torques] if a.torques else [])
+                     inputs=inputs)
     print(_fmt_summary(simulation_summary(prob, sim)))
     print(f"wrote {out}/ (trajectory.csv, summary.json)")
     return 0
@@ -75,8 +92,11 @@ def cmd_pole(a) -> int:
 
 
 def register(add):
-    s = add("simulate", "forward-simulate a problem's torque profile (or a torques CSV)")
-    s.add_argument("problem", help="problem file (TOML)")
+    s = add("simulate", "forward-simulate a problem's torque profile (or a torques CSV), or "
+                        "replay a result directory")
+    s.add_argument("problem", metavar="PROBLEM", help="problem file (TOML), or a result "
+                   "directory of optimise / simulate to replay with its own pole, take-off, "
+                   "torques and release time")
     s.add_argument("--torques", metavar="CSV", help="torque profile, columns time_s,M1_Nm,M2_Nm")
     s.add_argument("--out", metavar="DIR", help="output directory "
                    "(default results/<name>-simulation)")

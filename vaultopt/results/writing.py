@@ -4,17 +4,20 @@ start for ``optimise --init``.
 ``simulate``: summary.json, trajectory.csv, torques.csv (when there are torques), problem.toml.
 ``optimise``: solution.json, trajectory.csv (the re-simulated optimum), torques.csv,
 problem.toml (as given) and optimal_problem.toml (pole, take-off and torques as optimised).
-Every key and column is described in docs/results-format.md.
+Every key and column is described in docs/results-format.md. :func:`replay` turns a result
+directory back into the problem and torques that reproduce it; :func:`check_torques_origin`
+refuses the torques of a result with another pole or take-off.
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
 
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.model.vault import state_names
-from vaultopt.problem.parse import load_problem
+from vaultopt.problem.parse import load_problem, problem_from_dict
 from vaultopt.problem.tables import TAKEOFF_KEYS
 from vaultopt.problem.toml_writer import dumps_toml
 from vaultopt.problem.types import Problem
@@ -65,7 +68,24 @@ def _problem_text(problem: Problem) -> str:
 
 def write_simulation(problem: Problem, sim, out_dir, force=False, argv=None,
                      torques: TorqueProfile | None = None, inputs=()):
-    """Write the result directory of ``vaultopt simulate`` atomically; returns its path."""
+    """Write the result directory of ``vaultopt simulate`` atomically; returns its path.
+
+    Parameters
+    ----------
+    problem : Problem
+    sim : SimResult
+        The simulated vault (``vaultopt.simulate``).
+    out_dir : path
+        The result directory; it must pass :func:`vaultopt.results.store.check_out_dir`.
+    force : bool
+        Replace an earlier result directory vaultopt wrote.
+    argv : list of str, optional
+        Recorded in result.json (default ``sys.argv``).
+    torques : TorqueProfile, optional
+        The profile simulated instead of the problem's (written as torques.csv).
+    inputs : iterable of paths
+        Further inputs never to be replaced (the problem's files are always among them).
+    """
     files = {"summary.json": store.dumps_json(simulation_summary(problem, sim)),
              "trajectory.csv": store.csv_text(trajectory_columns(sim)),
              "problem.toml": _problem_text(problem)}
@@ -155,7 +175,23 @@ def optimal_problem_toml(problem: Problem, res) -> str:
 
 
 def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None, inputs=()):
-    """Write the result directory of ``vaultopt optimise`` atomically; returns its path."""
+    """Write the result directory of ``vaultopt optimise`` atomically; returns its path.
+
+    Parameters
+    ----------
+    problem : Problem
+    res : OptimiseResult
+        The optimum (``vaultopt.optimise``).
+    out_dir : path
+        The result directory; it must pass :func:`vaultopt.results.store.check_out_dir`.
+    force : bool
+        Replace an earlier result directory vaultopt wrote.
+    argv : list of str, optional
+        Recorded in result.json (default ``sys.argv``).
+    inputs : iterable of paths
+        Further inputs never to be replaced (``--init``; the problem's files are always among
+        them).
+    """
     files = {"solution.json": store.dumps_json(optimisation_solution(problem, res)),
              "trajectory.csv": store.csv_text(trajectory_columns(res.sim)),
              "torques.csv": store.csv_text(res.profile.columns()),
@@ -178,3 +214,123 @@ def input_files(paths) -> list[str]:
             except ProblemError:   # reported when the command reads it
                 pass
     return out
+
+
+# ================================================================================ replays
+def _result_pole(summary: dict) -> dict | None:
+    """(stiffness, length, axial stiffness) of a summary's pole; both spellings of the keys
+    (unit-suffixed, and the bare names that older solution.json files used)."""
+    p = summary.get("pole")
+    if not isinstance(p, dict):
+        return None
+    return {"stiffness": p.get("stiffness_Nm2", p.get("stiffness")),
+            "length": p.get("length_m", p.get("length")),
+            "axial_stiffness": p.get("axial_stiffness_N", p.get("axial_stiffness"))}
+
+
+def replay(path) -> tuple[Problem, TorqueProfile | None]:
+    """The problem and torques that reproduce a result directory.
+
+    An ``optimise`` result replays with its own optimal problem (``optimal_problem.toml``:
+    optimised pole, take-off and torques), released at the result's release time
+    (``solution.json`` ``release_time_s``, with ``t_max`` at least 1.5 times it), as the
+    optimiser's verification simulated it; its peak height is ``resimulated_peak_height_m``.
+    A ``simulate`` result replays its ``problem.toml`` with its ``torques.csv``.
+
+    Parameters
+    ----------
+    path : path
+        A result directory of ``vaultopt optimise`` or ``vaultopt simulate``.
+
+    Returns
+    -------
+    problem : Problem
+    torques : TorqueProfile or None
+        The profile to simulate instead of the problem's (None: the problem's own).
+    """
+    r = store.load_result(path)
+    if r.kind == "optimise":
+        f = r.path / "optimal_problem.toml"
+        if not f.is_file():
+            raise store.ResultError(f"{r.path}: incomplete result directory (missing "
+                                    f"optimal_problem.toml)")
+        T = r.summary.get("release_time_s")
+        if not isinstance(T, (int, float)) or not T > 0:
+            raise store.ResultError(f"{r.path}/solution.json: release_time_s: must be a number "
+                                    f"> 0 (got {T!r})")
+        text = f.read_text()
+        d = load_problem(f).to_dict()
+        sim = d.setdefault("simulation", {})
+        sim["release_time"] = float(T)
+        sim["t_max"] = max(float(sim.get("t_max", 0.0)), 1.5 * float(T))
+        return problem_from_dict(d, str(f), source_text=text), None
+    if r.problem is None:
+        raise store.ResultError(f"{r.path}: cannot be replayed: " + "; ".join(r.notes))
+    prof = None
+    if r.torques is not None:
+        names = [f"M{j + 1}_Nm" for j in range(r.problem.n_joints)]
+        if all(n in r.torques for n in ["time_s", *names]):
+            prof = TorqueProfile(np.asarray(r.torques["time_s"], float),
+                                 np.column_stack([r.torques[n] for n in names]))
+    return r.problem, prof
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
+        a = list(a) if isinstance(a, (list, tuple)) else [a]
+        b = list(b) if isinstance(b, (list, tuple)) else [b]
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+
+
+def check_torques_origin(problem: Problem, torques_path) -> None:
+    """Refuse the torques of a result directory with a problem whose pole or take-off differ
+    from the result's (the same torques on another pole are another vault).
+
+    A torques CSV that does not lie in a result directory is not checked.
+
+    Raises
+    ------
+    ResultError
+        One line naming the CSV, the result and the differing values.
+    """
+    d = Path(torques_path).parent
+    if not (d / store.MARKER).is_file():
+        return
+    try:
+        r = store.load_result(d)
+    except store.ResultError:
+        return
+    theirs_pole = _result_pole(r.summary)
+    theirs_takeoff = r.summary.get("takeoff") if r.kind == "optimise" else None
+    if r.problem is not None:
+        if theirs_pole is None:
+            theirs_pole = _result_pole({"pole": pole_dict(r.problem.pole)})
+        if theirs_takeoff is None:
+            theirs_takeoff = takeoff_dict(r.problem.takeoff_state, r.problem.athlete.n_segments)
+    ours_pole = {"stiffness": problem.pole.stiffness, "length": problem.pole.length,
+                 "axial_stiffness": problem.pole.axial_stiffness}
+    ours_takeoff = takeoff_dict(problem.takeoff_state, problem.athlete.n_segments)
+    diff = []
+    for k, v in (theirs_pole or {}).items():
+        if not _same(v, ours_pole[k]):
+            diff.append(f"pole.{k} {_g(v)} (problem {_g(ours_pole[k])})")
+    for k, v in (theirs_takeoff or {}).items():
+        if k in ours_takeoff and not _same(v, ours_takeoff[k]):
+            diff.append(f"takeoff.{k} {_g(v)} (problem {_g(ours_takeoff[k])})")
+    if diff:
+        more = f" and {len(diff) - 3} more" if len(diff) > 3 else ""
+        raise store.ResultError(
+            f"{torques_path}: torques of the result {r.path}, made with another pole or "
+            f"take-off than {problem.path}: " + ", ".join(diff[:3]) + more
+            + f"; to replay the result, run 'vaultopt simulate {r.path}'")
+
+
+def _g(v) -> str:
+    if v is None:
+        return "none"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_g(x) for x in v) + "]"
+    return f"{float(v):.6g}"
