@@ -2,6 +2,7 @@
 pole keys, every key documented in docs/results-format.md), and replays of a result with its own
 pole, take-off and release time (issue 9)."""
 import json
+import re
 import subprocess
 from pathlib import Path
 
@@ -42,6 +43,25 @@ def test_pole_keys_carry_their_units(dirs):
     assert sol["pole"]["stiffness_Nm2"] == opt.pole.stiffness != 2522.0
     assert load_run(dirs / "opt").pole_properties == opt.pole
     assert load_run(dirs / "sim").pole_properties == vaultopt.load_problem(REF).pole
+
+
+def _documented(key: str, doc: str) -> bool:
+    pattern = re.sub(r"^([WPM])[0-9]+_", r"\1<k>_", key)
+    return f"`{pattern}`" in doc
+
+
+def test_every_key_is_documented(dirs):
+    """docs/results-format.md names every key of summary.json, solution.json and result.json
+    (per-joint keys as W<k>_net_J, ...)."""
+    doc = (ROOT / "docs" / "results-format.md").read_text()
+    summ = json.loads((dirs / "sim" / "summary.json").read_text())
+    sol = json.loads((dirs / "opt" / "solution.json").read_text())
+    meta = json.loads((dirs / "opt" / "result.json").read_text())
+    keys = set(summ) | set(sol) | set(meta) | set(summ["pole"]) | set(sol["takeoff"])
+    keys |= set(sol["solver"]) | set(sol["solver"]["history"][0]) | set(meta["code"])
+    keys |= set(meta["versions"])
+    missing = sorted(k for k in keys if not _documented(k, doc))
+    assert missing == []
 
 
 def test_load_result_gives_the_problem(dirs, tmp_path):

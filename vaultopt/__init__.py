@@ -5,26 +5,219 @@ thesis listed in ``docs/model.md``. Layers (``docs/architecture.md``): ``model``
 ``problem`` (problem files) < ``solve`` (simulation, collocation, optimisation) < ``results``
 (result directories) < ``reporting`` (compare, figures, report, export) < ``cli``.
 
-The working set of the Python API (``docs/api.md``)::
+The Python API (``docs/api.md``; ``dir(vaultopt)`` lists it)::
 
     import vaultopt
     problem = vaultopt.load_problem("problems/reijne2016.toml")
     sim = vaultopt.simulate(problem)             # the problem's own torques
     res = vaultopt.optimise(problem)             # the optimal technique, verified
     vaultopt.write_optimisation(problem, res, "out/reijne2016")
-    result = vaultopt.load_result("out/reijne2016")
+    vaultopt.write_simulation(problem, sim, "out/reijne2016-handtuned")
+    result = vaultopt.load_result("out/reijne2016")      # result.problem, .summary, ...
+    cmp = vaultopt.compare(["out/reijne2016", "out/reijne2016-handtuned"])
+    print(cmp.text)
+    vaultopt.export("out/reijne2016", "out/reijne2016-export")   # coach CSV, report, figures
 """
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
 from vaultopt._version import __version__
 from vaultopt.model.pole import PoleProperties
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem import Problem, ProblemError, load_problem, problem_from_dict
-from vaultopt.results import (Result, ResultError, load_result, write_optimisation,
-                              write_simulation)
-from vaultopt.solve.optimise import OptimiseResult, optimise
+from vaultopt.reporting import compare as reporting_compare
+from vaultopt.reporting import export as reporting_export
+from vaultopt.reporting.runs import Run, load_runs
+from vaultopt.results import (Result, ResultError, check_out_dir, init_from_result, input_files,
+                              load_result, replay, write_optimisation, write_simulation)
+from vaultopt.solve import optimise as solve_optimise
+from vaultopt.solve.optimise import OptimiseResult
 from vaultopt.solve.simulate import SimResult
-from vaultopt.solve.workflows import simulate_problem as simulate
+from vaultopt.solve.workflows import simulate_problem
 
-__all__ = ["__version__", "PoleProperties", "TorqueProfile", "Problem", "ProblemError",
-           "load_problem", "problem_from_dict", "Result", "ResultError", "load_result",
-           "write_optimisation", "write_simulation", "OptimiseResult", "optimise", "SimResult",
-           "simulate"]
+__all__ = ["__version__", "load_problem", "problem_from_dict", "simulate", "optimise", "replay",
+           "write_simulation", "write_optimisation", "load_result", "compare", "export",
+           "Problem", "TorqueProfile", "PoleProperties", "SimResult", "OptimiseResult",
+           "Result", "Comparison", "Run", "ProblemError", "ResultError"]
+
+
+def __dir__():
+    """The API and the layer packages, for ``dir(vaultopt)``."""
+    return sorted(set(__all__) | {"model", "problem", "solve", "results", "reporting"})
+
+
+def simulate(problem: Problem, torques: TorqueProfile | None = None, **kwargs) -> SimResult:
+    """Forward-simulate a problem's vault (pole-support phase and flight).
+
+    Parameters
+    ----------
+    problem : Problem
+        From :func:`load_problem` or :func:`problem_from_dict`.
+    torques : TorqueProfile, optional
+        Simulate these torques instead of the problem's ``[torques]`` (none: zero torques).
+    **kwargs
+        ``pole`` (PoleProperties), ``x0`` (take-off state), ``settings`` (Simulation) instead of
+        the problem's, and changes of ``[simulation]`` such as ``release_time=0.9`` (s);
+        see :func:`vaultopt.solve.workflows.simulate_problem`.
+
+    Returns
+    -------
+    SimResult
+        ``outcome`` ("valid", ...), ``reason``, ``columns`` (the trajectory: column name ->
+        array, SI units in every name, as trajectory.csv), ``summary`` (the keys of
+        summary.json, docs/results-format.md: ``peak_height_m``, ``release_time_s``, ...).
+
+    Examples
+    --------
+    >>> sim = vaultopt.simulate(vaultopt.load_problem("problems/reijne2016.toml"))
+    >>> sim.outcome, round(sim.summary["peak_height_m"], 3)
+    ('valid', 6.472)
+    """
+    return simulate_problem(problem, torques, **kwargs)
+
+
+def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True
+             ) -> OptimiseResult:
+    """The optimal technique: torques (and pole, take-off where ``[optimisation] free``) that
+    give the highest vault within the problem's ``[limits]``, by direct collocation (Ipopt),
+    verified by a forward re-simulation and refined where they disagree.
+
+    Parameters
+    ----------
+    problem : Problem
+    init : Result, path or tuple, optional
+        A warm start: an earlier result (a :class:`Result` or its directory), or the tuple
+        (trajectory columns, TorqueProfile, release time in s). Default: the problem's own
+        torques, simulated.
+    progress : callable, optional
+        ``progress(iteration, height_m, infeasibility)``, called every few Ipopt iterations.
+    diagnose : bool
+        After a failure, solve once more with the work limit doubled and say whether that limit
+        is what makes the problem infeasible.
+
+    Returns
+    -------
+    OptimiseResult
+        ``converged``, ``status`` (Ipopt's), ``message`` (limits missed, in words),
+        ``profile`` (the optimal TorqueProfile), ``pole`` (PoleProperties), ``x0`` (take-off
+        state), ``T`` (release time, s), ``peak_height_m`` (the collocation's),
+        ``resimulated_peak_height_m``, ``sim`` (the re-simulated SimResult), ``stats``
+        (solver statistics), ``violations`` (in words).
+    """
+    if isinstance(init, Result):
+        init = init.path
+    if isinstance(init, (str, os.PathLike)):
+        init = init_from_result(init, problem)
+    return solve_optimise.optimise(problem, init=init, progress=progress, diagnose=diagnose)
+
+
+@dataclass
+class Comparison:
+    """Vaults side by side (:func:`compare`).
+
+    Attributes
+    ----------
+    runs : list of Run
+        The vaults (``vaultopt.reporting.runs.Run``): ``label``, ``summary``, ``trajectory``,
+        ``problem``, ...
+    table : dict
+        ``header`` and ``rows`` (strings, as comparison.csv) and ``values`` (metric key ->
+        one raw number per run).
+    differences : dict
+        Label of each other run -> sentences on how the first run differs from it.
+    text : str
+        The table and the differences as ``vaultopt compare`` prints them.
+    path : Path or None
+        The directory written, if any.
+    """
+
+    runs: list
+    table: dict
+    differences: dict
+    text: str
+    path: Path | None = None
+    notes: list = field(default_factory=list)
+
+
+def compare(paths, out=None, labels=None, force: bool = False, vector: str | None = "svg"
+            ) -> Comparison:
+    """Compare vaults: result directories, or problem files simulated with their own torques.
+
+    Parameters
+    ----------
+    paths : list of path
+        At least two result directories (simulate or optimise) or problem files; the first is
+        the one the differences are stated for.
+    out : path, optional
+        Also write comparison.csv / .md / .txt, differences.json and figures/ here (a new
+        directory, or with ``force`` one vaultopt wrote; never an input).
+    labels : list of str, optional
+        Names of the inputs (default: the directory or file names).
+    force : bool
+        Replace ``out`` if it is an earlier result directory of vaultopt.
+    vector : {"svg", "pdf", None}
+        Vector format written beside each PNG figure.
+
+    Returns
+    -------
+    Comparison
+    """
+    paths = [os.fspath(p) for p in paths]
+    if len(paths) < 2:
+        raise ValueError("compare needs at least two results (or problem files)")
+    if out is not None:
+        check_out_dir(out, force, inputs=input_files(paths))
+    runs = load_runs(paths, labels)
+    table = reporting_compare.comparison_table(runs)
+    diffs = {b.label: reporting_compare.differences(runs[0], b) for b in runs[1:]}
+    text = reporting_compare.compare_text(runs, table)
+    written = None
+    if out is not None:
+        written = reporting_compare.write_compare(runs, out, force=force, vector=vector)
+    return Comparison(runs=runs, table=table, differences=diffs, text=text, path=written,
+                      notes=[n for r in runs for n in r.notes])
+
+
+def export(results, out=None, *, rate: float = 100.0, labels=None, robustness: bool = True,
+           animation: bool = True, vector: str | None = "svg", force: bool = False) -> Path:
+    """The coach export of a result: technique CSV at ``rate``, phase events, a one-page HTML
+    report with figures, robustness re-simulations and an animated GIF (``docs/reports.md``).
+
+    Parameters
+    ----------
+    results : path or list of path
+        The result directory (or problem file) the report describes, optionally followed by
+        others it is compared with.
+    out : path, optional
+        Output directory (default ``<RESULT>-export`` beside the first result).
+    rate : float
+        Samples per second of the technique CSV (Hz).
+    labels : list of str, optional
+        Names of the inputs.
+    robustness : bool
+        Re-simulate with torques scaled by ±5 % and shifted by ±20 ms.
+    animation : bool
+        Write animation.gif.
+    vector : {"svg", "pdf", None}
+        Vector format beside each PNG figure.
+    force : bool
+        Replace ``out`` if it is an earlier result directory of vaultopt.
+
+    Returns
+    -------
+    Path
+        The directory written.
+    """
+    paths = ([os.fspath(results)] if isinstance(results, (str, os.PathLike))
+             else [os.fspath(p) for p in results])
+    if not rate > 0:
+        raise ValueError(f"rate must be > 0 Hz (got {rate})")
+    runs = load_runs(paths, labels)
+    target = Path(out) if out is not None else reporting_export.default_out(runs[0])
+    check_out_dir(target, force, inputs=input_files(paths))
+    return reporting_export.write_export(runs, target, force=force, rate=rate,
+                                         robustness=robustness, animation=animation,
+                                         vector=vector)

@@ -281,11 +281,35 @@ def _build(d, file: str, source_text: str | None) -> Problem:
 
 def problem_from_dict(d: Mapping, path: str | os.PathLike = "<dict>", *,
                       source_text: str | None = None) -> Problem:
-    """Validate a TOML-shaped dict (as from ``tomllib``) into a Problem.
+    """Validate a TOML-shaped dict (as from ``tomllib``, or ``Problem.to_dict()``) into a
+    Problem.
 
-    ``path`` names the source in error messages (and is the base directory of a relative
-    ``torques.file``). Raises ProblemError on the first problem found. Arrays may be lists,
-    tuples or numpy arrays; numbers may be Python or numpy scalars (never bool).
+    Parameters
+    ----------
+    d : mapping
+        The sections of a problem file (docs/problem-format.md). Arrays may be lists, tuples or
+        numpy arrays; numbers may be Python or numpy scalars (never bool).
+    path : path
+        Names the source in error messages; its directory is the base of a relative
+        ``torques.file``.
+    source_text : str, optional
+        The TOML text the dict came from (written to result directories as problem.toml).
+
+    Returns
+    -------
+    Problem
+
+    Raises
+    ------
+    ProblemError
+        The first problem found, in one line naming the file, the key and the reason.
+
+    Examples
+    --------
+    >>> d = vaultopt.load_problem("problems/reijne2016.toml").to_dict()
+    >>> d["pole"]["stiffness"] = 2800.0
+    >>> vaultopt.problem_from_dict(d).pole.stiffness
+    2800.0
     """
     file = os.fspath(path)
     try:
@@ -295,7 +319,25 @@ def problem_from_dict(d: Mapping, path: str | os.PathLike = "<dict>", *,
 
 
 def load_problem(path: str | os.PathLike) -> Problem:
-    """Read and validate a problem TOML file. Raises ProblemError (one-line message)."""
+    """Read and validate a problem file (TOML, docs/problem-format.md).
+
+    Parameters
+    ----------
+    path : path
+        The problem file.
+
+    Returns
+    -------
+    Problem
+        The validated problem (frozen dataclasses, SI units and radians); ``source_text`` is
+        the file's text, ``input_files`` the files read.
+
+    Raises
+    ------
+    ProblemError
+        A missing or unreadable file, a TOML syntax error or an invalid value, in one line
+        ``<file>: <key>: <reason>``.
+    """
     file = os.fspath(path)
     try:
         with open(file, "rb") as fh:

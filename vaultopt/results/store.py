@@ -273,7 +273,7 @@ def check_out_dir(out_dir, force: bool = False, inputs=()) -> Path:
             continue
         if _inside(Path(i).resolve(), real):
             same = Path(i).resolve() == real
-            raise ResultError(refuse + (f"it is an input of this command" if same else
+            raise ResultError(refuse + ("it is an input of this command" if same else
                                         f"it holds an input of this command ({i})"))
     if not os.path.lexists(out):
         parent = out.absolute().parent

@@ -68,7 +68,7 @@ def _problem_text(problem: Problem) -> str:
 
 def write_simulation(problem: Problem, sim, out_dir, force=False, argv=None,
                      torques: TorqueProfile | None = None, inputs=()):
-    """Write the result directory of ``vaultopt simulate`` atomically; returns its path.
+    """Write the result directory of ``vaultopt simulate`` atomically.
 
     Parameters
     ----------
@@ -85,6 +85,17 @@ def write_simulation(problem: Problem, sim, out_dir, force=False, argv=None,
         The profile simulated instead of the problem's (written as torques.csv).
     inputs : iterable of paths
         Further inputs never to be replaced (the problem's files are always among them).
+
+    Returns
+    -------
+    Path
+        The directory written.
+
+    Raises
+    ------
+    ResultError
+        ``out_dir`` may not be written (exists without ``force``, or is not a directory vaultopt
+        wrote, or holds an input); nothing is touched.
     """
     files = {"summary.json": store.dumps_json(simulation_summary(problem, sim)),
              "trajectory.csv": store.csv_text(trajectory_columns(sim)),
@@ -175,7 +186,7 @@ def optimal_problem_toml(problem: Problem, res) -> str:
 
 
 def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None, inputs=()):
-    """Write the result directory of ``vaultopt optimise`` atomically; returns its path.
+    """Write the result directory of ``vaultopt optimise`` atomically.
 
     Parameters
     ----------
@@ -191,6 +202,17 @@ def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None, i
     inputs : iterable of paths
         Further inputs never to be replaced (``--init``; the problem's files are always among
         them).
+
+    Returns
+    -------
+    Path
+        The directory written.
+
+    Raises
+    ------
+    ResultError
+        ``out_dir`` may not be written (exists without ``force``, or is not a directory vaultopt
+        wrote, or holds an input); nothing is touched.
     """
     files = {"solution.json": store.dumps_json(optimisation_solution(problem, res)),
              "trajectory.csv": store.csv_text(trajectory_columns(res.sim)),
