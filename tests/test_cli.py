@@ -54,6 +54,15 @@ def test_simulate_without_torques_says_so(tmp_path):
     assert r.returncode == 0 and "warning" not in r.stderr
 
 
+def test_output_into_a_closed_pipe(tmp_path):
+    """`vaultopt simulate ... | head -1`: no traceback, and the result is written."""
+    r = subprocess.run(f"'{sys.executable}' -m vaultopt simulate '{REF}' --out '{tmp_path / 'o'}'"
+                       f" | head -c 10; exit ${{PIPESTATUS[0]}}", shell=True, cwd=ROOT,
+                       capture_output=True, text=True, executable="/bin/bash")
+    assert "Traceback" not in r.stderr, r.stderr
+    assert r.returncode in (0, 141) and (tmp_path / "o" / "summary.json").is_file()
+
+
 def test_pole_calculator_json():
     r = run("pole", "--stiffness", 2522, "--length", 4.57, "--chord", 0.9 * 4.57, "--moment", 200,
             "--json")

@@ -112,7 +112,7 @@ class _Stop:
 def main(argv=None) -> int:
     """Run one command; returns the exit status (0 done, 1 done but failed: no vault / not
     converged, 2 bad input, 130 / 143 interrupted by SIGINT / SIGTERM: nothing written, an
-    earlier result intact)."""
+    earlier result intact; 141 when the output pipe closed, e.g. ``| head``)."""
     with handle_signals():
         stop = _Stop()
         try:
@@ -131,6 +131,10 @@ def main(argv=None) -> int:
                 return 2
         except Interrupted as exc:
             return stop.end(exc.signum)
+        except BrokenPipeError:   # `vaultopt ... | head`: the reader has gone; the work is done
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())    # no second error when Python flushes
+            return 141                               # 128 + SIGPIPE, as the shell reports it
         except Exception:
             if requested():   # an Interrupted turned into another error inside CasADi
                 return stop.end(requested())
