@@ -14,8 +14,10 @@ from pathlib import Path
 
 import pytest
 
+import vaultopt.cli as cli
 from vaultopt._interrupt import Interrupted, handle_signals
 from vaultopt.cli import main
+from vaultopt.cli import simulate as cli_simulate
 from vaultopt.results import store
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -134,3 +136,25 @@ def test_signal_during_the_swap_undoes_it(tmp_path, monkeypatch):
     assert snapshot(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]
     assert len(store.written()) == n_written          # "nothing written"
+
+
+def test_a_lost_interrupt_still_stops(tmp_path, monkeypatch, capsys):
+    """CasADi can swallow the Interrupted exception; the signal is recorded all the same, and
+    the command ends as interrupted (here at the write: nothing written)."""
+    monkeypatch.setattr(cli, "GRACE_S", 60.0)   # in-process: never end pytest itself
+    real = cli_simulate.simulate_problem
+
+    def swallowing(*a, **k):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+        except Interrupted:
+            pass                                 # what a SWIG overload attempt does
+        return real(*a, **k)
+
+    monkeypatch.setattr(cli_simulate, "simulate_problem", swallowing)
+    out = tmp_path / "sim"
+    assert main(["simulate", str(REF), "--out", str(out)]) == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == (
+        "vaultopt simulate: interrupted (SIGINT); nothing written")
+    assert list(tmp_path.iterdir()) == []

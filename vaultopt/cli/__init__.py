@@ -91,6 +91,8 @@ class _Stop:
     def end(self, signum) -> int:
         """The main thread's end of an interrupted command: the exit status."""
         self.ending.acquire()          # if the timer is ending the process, wait for it
+        for s in self.inner:           # a second Ctrl-C changes nothing now
+            signal.signal(s, signal.SIG_IGN)
         if self.timer is not None:
             self.timer.cancel()
         print(self.message(signum), file=sys.stderr)
@@ -123,7 +125,9 @@ def main(argv=None) -> int:
                 return 2
             stop.command = a.command
             try:
-                return a.func(a)
+                status = a.func(a)
+                # a signal whose exception was lost inside CasADi: still an interrupted run
+                return stop.end(requested()) if requested() else status
             except (UserError, ProblemError, ResultError) as exc:
                 if requested():
                     return stop.end(requested())
