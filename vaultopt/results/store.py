@@ -191,9 +191,9 @@ def _inside(path: Path, folder: Path) -> bool:
     return path == folder or folder in path.parents
 
 
-def _listed_files(d: Path, marker_text: str):
-    """The files result.json says vaultopt wrote in ``d`` (relative POSIX paths), or a reason
-    why ``d`` is not a directory vaultopt wrote."""
+def _listed_files(marker_text: str):
+    """(files, None): the files a result.json says vaultopt wrote (relative POSIX paths), or
+    (None, the reason why its directory is not one vaultopt wrote)."""
     try:
         meta = json.loads(marker_text)
     except json.JSONDecodeError:
@@ -291,7 +291,7 @@ def check_out_dir(out_dir, force: bool = False, inputs=()) -> Path:
         raise ResultError(refuse + f"its {MARKER} cannot be read ({exc.strerror})") from None
     if marker_text is None:
         raise ResultError(refuse + f"it is not a result directory vaultopt wrote (no {MARKER})")
-    listed, why = _listed_files(out, marker_text)
+    listed, why = _listed_files(marker_text)
     if why:
         raise ResultError(refuse + why)
     foreign = _foreign(out, listed)
