@@ -8,8 +8,9 @@ from pathlib import Path
 from vaultopt.cli.errors import UserError
 from vaultopt.problem.parse import load_problem
 from vaultopt.problem.torques_csv import load_torques_csv
-from vaultopt.results.store import dumps_json
-from vaultopt.results.writing import simulation_summary, write_simulation
+from vaultopt.results.store import check_out_dir, dumps_json
+from vaultopt.results.writing import (check_torques_origin, replay, simulation_summary,
+                                      write_simulation)
 from vaultopt.solve.workflows import pole_calculator, simulate_problem
 
 
@@ -36,13 +37,29 @@ def _fmt_summary(s: dict) -> str:
 
 
 def cmd_simulate(a) -> int:
-    prob = load_problem(a.problem)
-    torques = load_torques_csv(a.torques, prob.n_joints) if a.torques else None
+    src = Path(a.problem)
+    inputs = []
+    if src.is_dir():   # a result directory: its own problem (and release time) replayed
+        prob, torques = replay(src)
+        inputs.append(src)
+    else:
+        prob, torques = load_problem(src), None
+    if a.torques:
+        torques = load_torques_csv(a.torques, prob.n_joints)
+        check_torques_origin(prob, a.torques)
+        inputs.append(a.torques)
     out = Path(a.out) if a.out else Path("results") / f"{prob.name}-simulation"
-    if out.exists() and not a.force:
-        raise UserError(f"{out}: already exists; not overwritten (use --force to replace it)")
+    check_out_dir(out, a.force, inputs=[*prob.input_files, *inputs])
+    if torques is None and prob.torques is None:
+        print("vaultopt simulate: warning: no [torques] in the problem and no --torques: "
+              "simulating zero joint torques", file=sys.stderr)
+    if src.is_dir():
+        how = (f"released at t = {prob.simulation.release_time:.3f} s as optimised"
+               if prob.simulation.release_time is not None else "with its torques.csv")
+        print(f"replaying {src}/ ({Path(prob.path).name}, {how})")
     sim = simulate_problem(prob, torques)
-    write_simulation(prob, sim, out, force=a.force, argv=sys.argv, torques=torques)
+    write_simulation(prob, sim, out, force=a.force, argv=sys.argv, torques=torques,
+                     inputs=inputs)
     print(_fmt_summary(simulation_summary(prob, sim)))
     print(f"wrote {out}/ (trajectory.csv, summary.json)")
     return 0
@@ -76,12 +93,16 @@ def cmd_pole(a) -> int:
 
 
 def register(add):
-    s = add("simulate", "forward-simulate a problem's torque profile (or a torques CSV)")
-    s.add_argument("problem", help="problem file (TOML)")
+    s = add("simulate", "forward-simulate a problem's torque profile (or a torques CSV), or "
+                        "replay a result directory")
+    s.add_argument("problem", metavar="PROBLEM", help="problem file (TOML), or a result "
+                   "directory of optimise / simulate to replay with its own pole, take-off, "
+                   "torques and release time")
     s.add_argument("--torques", metavar="CSV", help="torque profile, columns time_s,M1_Nm,M2_Nm")
     s.add_argument("--out", metavar="DIR", help="output directory "
                    "(default results/<name>-simulation)")
-    s.add_argument("--force", action="store_true", help="replace an existing output directory")
+    s.add_argument("--force", action="store_true", help="replace an existing result directory "
+                   "that vaultopt wrote (never an input, a file or the current directory)")
     s.set_defaults(func=cmd_simulate)
 
     s = add("pole", "pole calculator: forces and energy of the elastica at a chord and moment")

@@ -5,16 +5,24 @@ start for ``optimise --init``.
 pole_envelope.csv (the pole's load envelope, docs/pole.md; also in ``optimise``).
 ``optimise``: solution.json, trajectory.csv (the re-simulated optimum), torques.csv,
 problem.toml (as given) and optimal_problem.toml (pole, take-off and torques as optimised).
+Every key and column is described in docs/results-format.md. :func:`replay` turns a result
+directory back into the problem and torques that reproduce it; :func:`check_torques_origin`
+refuses the torques of a result with another pole or take-off.
 """
 from __future__ import annotations
+
+import math
+from pathlib import Path
 
 import numpy as np
 
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.model.vault import state_names
+from vaultopt.problem.parse import load_problem, problem_from_dict
 from vaultopt.problem.tables import TAKEOFF_KEYS
 from vaultopt.problem.toml_writer import dumps_toml
 from vaultopt.problem.types import Problem
+from vaultopt.problem.validate import ProblemError
 from vaultopt.results import store
 from vaultopt.solve.pole_curves import ENVELOPE_FILE, envelope_columns
 
@@ -45,9 +53,15 @@ def simulation_summary(problem: Problem, sim) -> dict:
     """summary.json of a simulated vault: outcome, flight, work, pole loads, energies."""
     s = dict(name=problem.name, outcome=sim.outcome, outcome_reason=sim.reason)
     s.update(sim.summary)
-    s["pole"] = {"stiffness_Nm2": problem.pole.stiffness, "length_m": problem.pole.length,
-                 "axial_stiffness_N": problem.pole.axial_stiffness}
+    s["pole"] = pole_dict(problem.pole)
     return s
+
+
+def pole_dict(pole) -> dict:
+    """The ``pole`` entry of summary.json and solution.json: ``stiffness_Nm2`` (N m^2),
+    ``length_m`` (m), ``axial_stiffness_N`` (N, null for an inextensible pole)."""
+    return {"stiffness_Nm2": pole.stiffness, "length_m": pole.length,
+            "axial_stiffness_N": pole.axial_stiffness}
 
 
 def _problem_text(problem: Problem) -> str:
@@ -55,8 +69,36 @@ def _problem_text(problem: Problem) -> str:
 
 
 def write_simulation(problem: Problem, sim, out_dir, force=False, argv=None,
-                     torques: TorqueProfile | None = None):
-    """Write the result directory of ``vaultopt simulate`` atomically; returns its path."""
+                     torques: TorqueProfile | None = None, inputs=()):
+    """Write the result directory of ``vaultopt simulate`` atomically.
+
+    Parameters
+    ----------
+    problem : Problem
+    sim : SimResult
+        The simulated vault (``vaultopt.simulate``).
+    out_dir : path
+        The result directory; it must pass :func:`vaultopt.results.store.check_out_dir`.
+    force : bool
+        Replace an earlier result directory vaultopt wrote.
+    argv : list of str, optional
+        Recorded in result.json (default ``sys.argv``).
+    torques : TorqueProfile, optional
+        The profile simulated instead of the problem's (written as torques.csv).
+    inputs : iterable of paths
+        Further inputs never to be replaced (the problem's files are always among them).
+
+    Returns
+    -------
+    Path
+        The directory written.
+
+    Raises
+    ------
+    ResultError
+        ``out_dir`` may not be written (exists without ``force``, or is not a directory vaultopt
+        wrote, or holds an input); nothing is touched.
+    """
     files = {"summary.json": store.dumps_json(simulation_summary(problem, sim)),
              "trajectory.csv": store.csv_text(trajectory_columns(sim)),
              "problem.toml": _problem_text(problem),
@@ -64,7 +106,8 @@ def write_simulation(problem: Problem, sim, out_dir, force=False, argv=None,
     prof = torques if torques is not None else problem.torques
     if prof is not None:
         files["torques.csv"] = store.csv_text(prof.columns())
-    return store.write_result_dir(out_dir, files, force=force, kind="simulate", argv=argv)
+    return store.write_result_dir(out_dir, files, force=force, kind="simulate", argv=argv,
+                                  inputs=[*problem.input_files, *inputs])
 
 
 def init_from_result(path, problem: Problem):
@@ -118,8 +161,7 @@ def optimisation_solution(problem: Problem, res) -> dict:
                resimulated_peak_height_m=s["peak_height_m"], peak_x_m=res.peak_x_m,
                resimulated_peak_x_m=s["peak_x_m"], release_time_s=res.T,
                outcome=sim.outcome, outcome_reason=sim.reason,
-               pole={"stiffness": res.pole.stiffness, "length": res.pole.length,
-                     "axial_stiffness": res.pole.axial_stiffness},
+               pole=pole_dict(res.pole),
                takeoff=takeoff_dict(res.x0, problem.athlete.n_segments),
                objective={"kind": problem.optimisation.objective,
                           "free": list(problem.optimisation.free)},
@@ -146,8 +188,35 @@ def optimal_problem_toml(problem: Problem, res) -> str:
             "optimised).\n" + dumps_toml(d))
 
 
-def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None):
-    """Write the result directory of ``vaultopt optimise`` atomically; returns its path."""
+def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None, inputs=()):
+    """Write the result directory of ``vaultopt optimise`` atomically.
+
+    Parameters
+    ----------
+    problem : Problem
+    res : OptimiseResult
+        The optimum (``vaultopt.optimise``).
+    out_dir : path
+        The result directory; it must pass :func:`vaultopt.results.store.check_out_dir`.
+    force : bool
+        Replace an earlier result directory vaultopt wrote.
+    argv : list of str, optional
+        Recorded in result.json (default ``sys.argv``).
+    inputs : iterable of paths
+        Further inputs never to be replaced (``--init``; the problem's files are always among
+        them).
+
+    Returns
+    -------
+    Path
+        The directory written.
+
+    Raises
+    ------
+    ResultError
+        ``out_dir`` may not be written (exists without ``force``, or is not a directory vaultopt
+        wrote, or holds an input); nothing is touched.
+    """
     files = {"solution.json": store.dumps_json(optimisation_solution(problem, res)),
              "trajectory.csv": store.csv_text(trajectory_columns(res.sim)),
              "torques.csv": store.csv_text(res.profile.columns()),
@@ -155,5 +224,139 @@ def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None):
              "optimal_problem.toml": optimal_problem_toml(problem, res),
              ENVELOPE_FILE: store.csv_text(envelope_columns(res.sim.columns, res.pole))}
     return store.write_result_dir(out_dir, files, force=force, kind="optimise", argv=argv,
-                                  extra_meta={"solver": {k: v for k, v in res.stats.items()
+                                  inputs=[*problem.input_files, *inputs], extra_meta={"solver": {k: v for k, v in res.stats.items()
                                                          if k != "history"}})
+
+
+def input_files(paths) -> list[str]:
+    """The files and directories a command reads from its inputs (result directories or
+    problem files, with a problem's ``[torques] file``), for :func:`store.check_out_dir`."""
+    out = []
+    for p in paths:
+        out.append(str(p))
+        if Path(p).is_file() and Path(p).suffix.lower() == ".toml":
+            try:
+                out += load_problem(p).input_files
+            except ProblemError:   # reported when the command reads it
+                pass
+    return out
+
+
+# ================================================================================ replays
+def _result_pole(summary: dict) -> dict | None:
+    """(stiffness, length, axial stiffness) of a summary's pole; both spellings of the keys
+    (unit-suffixed, and the bare names that older solution.json files used)."""
+    p = summary.get("pole")
+    if not isinstance(p, dict):
+        return None
+    return {"stiffness": p.get("stiffness_Nm2", p.get("stiffness")),
+            "length": p.get("length_m", p.get("length")),
+            "axial_stiffness": p.get("axial_stiffness_N", p.get("axial_stiffness"))}
+
+
+def replay(path) -> tuple[Problem, TorqueProfile | None]:
+    """The problem and torques that reproduce a result directory.
+
+    An ``optimise`` result replays with its own optimal problem (``optimal_problem.toml``:
+    optimised pole, take-off and torques), released at the result's release time
+    (``solution.json`` ``release_time_s``, with ``t_max`` at least 1.5 times it), as the
+    optimiser's verification simulated it; its peak height is ``resimulated_peak_height_m``.
+    A ``simulate`` result replays its ``problem.toml`` with its ``torques.csv``.
+
+    Parameters
+    ----------
+    path : path
+        A result directory of ``vaultopt optimise`` or ``vaultopt simulate``.
+
+    Returns
+    -------
+    problem : Problem
+    torques : TorqueProfile or None
+        The profile to simulate instead of the problem's (None: the problem's own).
+    """
+    r = store.load_result(path)
+    if r.kind == "optimise":
+        f = r.path / "optimal_problem.toml"
+        if not f.is_file():
+            raise store.ResultError(f"{r.path}: incomplete result directory (missing "
+                                    f"optimal_problem.toml)")
+        T = r.summary.get("release_time_s")
+        if not isinstance(T, (int, float)) or not T > 0:
+            raise store.ResultError(f"{r.path}/solution.json: release_time_s: must be a number "
+                                    f"> 0 (got {T!r})")
+        text = f.read_text()
+        d = load_problem(f).to_dict()
+        sim = d.setdefault("simulation", {})
+        sim["release_time"] = float(T)
+        sim["t_max"] = max(float(sim.get("t_max", 0.0)), 1.5 * float(T))
+        return problem_from_dict(d, str(f), source_text=text), None
+    if r.problem is None:
+        raise store.ResultError(f"{r.path}: cannot be replayed: " + "; ".join(r.notes))
+    prof = None
+    if r.torques is not None:
+        names = [f"M{j + 1}_Nm" for j in range(r.problem.n_joints)]
+        if all(n in r.torques for n in ["time_s", *names]):
+            prof = TorqueProfile(np.asarray(r.torques["time_s"], float),
+                                 np.column_stack([r.torques[n] for n in names]))
+    return r.problem, prof
+
+
+def _same(a, b) -> bool:
+    if a is None or b is None:
+        return a is None and b is None
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
+        a = list(a) if isinstance(a, (list, tuple)) else [a]
+        b = list(b) if isinstance(b, (list, tuple)) else [b]
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return math.isclose(float(a), float(b), rel_tol=1e-9, abs_tol=1e-12)
+
+
+def check_torques_origin(problem: Problem, torques_path) -> None:
+    """Refuse the torques of a result directory with a problem whose pole or take-off differ
+    from the result's (the same torques on another pole are another vault).
+
+    A torques CSV that does not lie in a result directory is not checked.
+
+    Raises
+    ------
+    ResultError
+        One line naming the CSV, the result and the differing values.
+    """
+    d = Path(torques_path).parent
+    if not (d / store.MARKER).is_file():
+        return
+    try:
+        r = store.load_result(d)
+    except store.ResultError:
+        return
+    theirs_pole = _result_pole(r.summary)
+    theirs_takeoff = r.summary.get("takeoff") if r.kind == "optimise" else None
+    if r.problem is not None:
+        if theirs_pole is None:
+            theirs_pole = _result_pole({"pole": pole_dict(r.problem.pole)})
+        if theirs_takeoff is None:
+            theirs_takeoff = takeoff_dict(r.problem.takeoff_state, r.problem.athlete.n_segments)
+    ours_pole = {"stiffness": problem.pole.stiffness, "length": problem.pole.length,
+                 "axial_stiffness": problem.pole.axial_stiffness}
+    ours_takeoff = takeoff_dict(problem.takeoff_state, problem.athlete.n_segments)
+    diff = []
+    for k, v in (theirs_pole or {}).items():
+        if not _same(v, ours_pole[k]):
+            diff.append(f"pole.{k} {_g(v)} (problem {_g(ours_pole[k])})")
+    for k, v in (theirs_takeoff or {}).items():
+        if k in ours_takeoff and not _same(v, ours_takeoff[k]):
+            diff.append(f"takeoff.{k} {_g(v)} (problem {_g(ours_takeoff[k])})")
+    if diff:
+        more = f" and {len(diff) - 3} more" if len(diff) > 3 else ""
+        raise store.ResultError(
+            f"{torques_path}: torques of the result {r.path}, made with another pole or "
+            f"take-off than {problem.path}: " + ", ".join(diff[:3]) + more
+            + f"; to replay the result, run 'vaultopt simulate {r.path}'")
+
+
+def _g(v) -> str:
+    if v is None:
+        return "none"
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_g(x) for x in v) + "]"
+    return f"{float(v):.6g}"
