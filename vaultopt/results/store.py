@@ -161,7 +161,7 @@ def read_csv(path) -> dict:
 
 
 #: the kinds of directory vaultopt writes (``kind`` in result.json); only these are replaced
-KINDS = ("simulate", "optimise", "compare", "export")
+KINDS = ("simulate", "optimise", "compare", "export", "pole-curves", "sweep")
 _SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _written: list[Path] = []
 #: held while a result directory is built and swapped in; abandon_writes() takes it for good
