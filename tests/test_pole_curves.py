@@ -16,7 +16,7 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 import scipy.special as sps
-from scipy.optimize import brentq, root
+from scipy.optimize import root
 
 from vaultopt.cli import main
 from vaultopt.model.pole import PoleProperties, PoleSolver
