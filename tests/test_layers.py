@@ -10,7 +10,7 @@ import pytest
 
 PKG = Path(__file__).resolve().parents[1] / "vaultopt"
 #: lowest first; a module may import its own layer and the layers below
-LAYERS = ["_version", "_interrupt", "model", "problem", "solve", "results", "reporting", "cli"]
+LAYERS = ["_version", "_runtime", "_interrupt", "model", "problem", "solve", "results", "reporting", "cli"]
 TOP = {"vaultopt/__init__.py", "vaultopt/__main__.py"}   # the facade: may import any layer
 
 

@@ -14,6 +14,7 @@ The working set of the Python API (``docs/api.md``)::
     vaultopt.write_optimisation(problem, res, "out/reijne2016")
     result = vaultopt.load_result("out/reijne2016")
 """
+import vaultopt._runtime  # noqa: F401  (first: one BLAS/OpenMP thread before numpy, casadi load)
 from vaultopt._version import __version__
 from vaultopt.model.pole import PoleProperties
 from vaultopt.model.torques import TorqueProfile
