@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+import vaultopt._interrupt as interrupt
 from vaultopt.model.constants import G, GROUND_Y
 from vaultopt.model.flight import peak
 from vaultopt.model.pole import K_MAX, P_MAX, P_MIN, PHI_MAX, PHI_MIN
@@ -92,6 +93,7 @@ class Spec:
     release_chord_ratio: float = 0.99
     mesh: np.ndarray | None = None   # interval fractions summing to 1 (None: uniform)
     elastic: bool = False      # feasibility phase: every limit block gets a slack (see below)
+    least_work: bool = False   # diagnosis: no work limit, the least positive work minimised
 
 
 #: constraint blocks that are the model and the transcription, never relaxed by ``elastic``
@@ -141,6 +143,7 @@ class Transcription:
         self.mesh_t = np.concatenate([[0.0], np.cumsum(self.frac)])
         self._vars, self._blocks, self._g, self._lbg, self._ubg = [], [], [], [], []
         self._slacks = []
+        self._slack_info = {}
         self._ng = 0
         self._build()
 
@@ -169,6 +172,7 @@ class Transcription:
             # one slack per limit block (scaled units): lb - s <= g <= ub + s
             s = self._var(f"slack_{name}", (1,), 0.0, np.inf, 1.0)[0]
             self._slacks.append((name, s))
+            self._slack_info[name] = (scale, unit, words or name)
             if np.any(np.isfinite(ub)):
                 self._add(name, expr - s * scale, np.full(n, -np.inf), ub, scale, unit, times,
                           words)
@@ -252,6 +256,7 @@ class Transcription:
         vx, vy = velocity(v["speed"], v["angle"])
         xinit = ca.vertcat(x1, ca.DM(x0[1:nq]), vx, vy, ca.DM(x0[nq + 2:]))
         self._con("takeoff", v["Xm"][0, :].T - xinit, 0.0, 0.0, 1.0, "", 0.0, "take-off state")
+        self._xinit = xinit
 
     def _points(self, v) -> dict:
         """The model at every mesh and collocation point: the linear maps of the scheme and
@@ -280,7 +285,10 @@ class Transcription:
         outs = ca.cse([ca.vertcat((xdot_s[:nq] - xs[nq:]) / 5.0, dyn_s / Mg), rw, path,
                        e["betad"]])   # common subexpressions shared: smaller derivatives
         point_f = ca.Function("point", [xs, xdot_s, zs, ws, us, m.sym.ud, ps], outs)
-        mesh_f = ca.Function("mesh_point", [xs, zs, ws, us, ps], ca.cse([rw, path]))
+        # at the mesh points too (t = 0 included, where the state is fixed but the torque and
+        # the wrist rate are not): every path limit is imposed there as well
+        mesh_f = ca.Function("mesh_point", [xs, zs, ws, us, m.sym.ud, ps],
+                             ca.cse([rw, path, e["betad"]]))
 
         # -- linear maps of the collocation scheme (numeric matrices)
         nc = N * d
@@ -318,10 +326,21 @@ class Transcription:
             Gd[i + 1, i * d:(i + 1) * d] = 1.0
             Gd[i, i * d:(i + 1) * d] = -1.0
         UDC = ca.mtimes(UM, self._sp(Gd)) * ca.repmat(hinv, nu, 1)
+        # dU/dt at the mesh points: the slope of the interval starting there (of the one ending
+        # there for the last point); the wrist rate depends on dM1/dt
+        Gm = np.zeros((N + 1, N + 1))
+        SelM = np.zeros((N, N + 1))
+        for i in range(N + 1):
+            k = min(i, N - 1)
+            Gm[k + 1, i], Gm[k, i] = 1.0, -1.0
+            SelM[k, i] = 1.0
+        hinvm = 1.0 / ca.mtimes(H.T, self._sp(SelM))  # (1, N+1)
+        UDM = ca.mtimes(UM, self._sp(Gm)) * ca.repmat(hinvm, nu, 1)
         DYN, RWC, PC, BD = point_f.map(nc)(XC, XDOT, ZC, WC, UC, UDC, ca.repmat(par, 1, nc))
-        RWM, PM = mesh_f.map(N + 1)(XM, ZM, WM, UM, ca.repmat(par, 1, N + 1))
+        RWM, PM, BDM = mesh_f.map(N + 1)(XM, ZM, WM, UM, UDM, ca.repmat(par, 1, N + 1))
         PA = ca.horzcat(PM, PC)
         return dict(XM=XM, XC=XC, UM=UM, UC=UC, cont=cont, DYN=DYN, RWC=RWC, RWM=RWM, BD=BD,
+                    BDA=ca.horzcat(BDM, BD), UA=ca.horzcat(UM, UC),
                     PA=PA, XA=ca.horzcat(XM, XC), Sel=Sel, tc=tc_all,
                     tall=np.concatenate([self.mesh_t, tc_all]),
                     row={n: PA[i, :] for i, n in enumerate(path_names)},
@@ -366,27 +385,29 @@ class Transcription:
         for jj in range(nq - 2):
             self._limit(f"omega{jj}", "omega_max", XA[nq + 2 + jj, :], -om, om, 10.0, tall,
                         "arm rotation rate" if jj == 0 else f"{names[jj]} angular velocity")
-        self._limit("omega_beta", "omega_max", pts["BD"], -om, om, 10.0, pts["tc"],
+        self._limit("omega_beta", "omega_max", pts["BDA"], -om, om, 10.0, tall,
                     "wrist angular velocity")
 
     def _joint_limits(self, v, pts):
         """Per joint: Hill-type torque-velocity and the torque rate."""
         lim, m = self.spec.limits, self.m
         nq, nu = m.nq, m.nu
-        UC, UM, tc = pts["UC"], pts["UM"], pts["tc"]
+        UA, UM, tall = pts["UA"], pts["UM"], pts["tall"]
         names = m.joint_names
-        # joint powers: wrist M1 dbeta/dt, joint jj >= 1: M_jj dtheta_jj/dt
+        # joint powers: wrist M1 dbeta/dt, joint jj >= 1: M_jj dtheta_jj/dt (collocation points)
         self.speeds = [pts["BD"]] + [pts["XC"][nq + 2 + jj, :] for jj in range(1, nu)]
+        # the same speeds at the mesh and collocation points, for the torque-velocity limit
+        speeds_all = [pts["BDA"]] + [pts["XA"][nq + 2 + jj, :] for jj in range(1, nu)]
         # Hill-type torque-velocity, linear: M <= M0 (1 - w/w0) while the joint shortens (M w > 0);
         # lengthening, the torque bound M0 itself applies (no eccentric rise modelled)
         hill, _ = limit_words("M{k}_omega0")
         for jj in range(nu):
             M0, w0 = lim.M_max[jj], lim.M_omega0[jj]
-            Mj, wj = UC[jj, :], self.speeds[jj]
+            Mj, wj = UA[jj, :], speeds_all[jj]
             self._con(f"hill_pos{jj + 1}", Mj - M0 * (1 - wj / w0), None, 0.0, 100.0, "N m",
-                      tc, f"{names[jj]} {hill}")
+                      tall, f"{names[jj]} {hill}")
             self._con(f"hill_neg{jj + 1}", -Mj - M0 * (1 + wj / w0), None, 0.0, 100.0, "N m",
-                      tc, f"{names[jj]} {hill}")
+                      tall, f"{names[jj]} {hill}")
         # torque rate (activation dynamics): |dM/dt| <= dM_max on every interval
         dfrac = 1.0 / v["H"].T
         rate, unit = limit_words("dM{k}_max")
@@ -410,6 +431,9 @@ class Transcription:
         self.Wpos_total = ca.sum2(self.Wpos)
         # elite vaulters add ~20 % of their take-off energy (above ground) by muscle work
         E0 = pts["row"]["E_total"][0] - m.chain.total_mass * G * GROUND_Y
+        self.E0 = E0
+        if self.spec.least_work:
+            return   # the diagnosis asks how much work a vault needs: the limit is left out
         self._con("work", self.Wpos_total - lim.work_fraction_max * E0, None, 0.0, 100.0, "J",
                   1.0, f"total positive joint work beyond {lim.work_fraction_max:.0%} of the "
                   "take-off energy")
@@ -440,7 +464,13 @@ class Transcription:
         """The objective of ``OBJECTIVE_TERMS`` (scaled to order one) plus a small torque-rate
         regularisation; in elastic mode the weighted sum of the slacks first."""
         U, N = v["U"], self.N
-        J = OBJECTIVE_TERMS[self.spec.opt.objective](self, pts["end"])
+        objective = self.spec.opt.objective
+        if self.spec.least_work and objective != "min_work":
+            # the least positive work of a vault meeting every other limit (min_work without a
+            # target: a height is not asked, only a valid vault)
+            J = self.Wpos_total / 1000.0
+        else:
+            J = OBJECTIVE_TERMS[objective](self, pts["end"])
         reg = sum(ca.sumsqr((U[i + 1, :] - U[i, :]) / self.Mmax.reshape(1, -1))
                   for i in range(N))
         reg = 1e-3 * reg / N
@@ -464,8 +494,11 @@ class Transcription:
         self.lbg = np.concatenate(self._lbg)
         self.ubg = np.concatenate(self._ubg)
         self.report_f = ca.Function("report", [self.w], [self.peak_h, self.peak_x, self.Wpos,
-                                                         self.Wneg, v["T"]])
+                                                         self.Wneg, v["T"], self.E0])
         self.g_f = ca.Function("g", [self.w], [self.g])
+        #: the take-off state of the design in w (free length, speed, angle), whether or not an
+        #: iterate meets the take-off equations
+        self.x0_f = ca.Function("x0", [self.w], [self._xinit])
 
     # ------------------------------------------------------------------ packing
     def _offsets(self):
@@ -492,6 +525,18 @@ class Transcription:
         """Elastic mode: each relaxed limit block's slack (scaled units), by block name."""
         v = np.asarray(self.slack_f(w)).ravel()[1:]
         return {n: float(x) for (n, _), x in zip(self._slacks, v)}
+
+    def slack_words(self, w, top=3) -> list:
+        """Elastic mode: the largest slacks in physical units and words, largest (scaled)
+        first, e.g. "body angle at release (inverted) by 0.047 rad"."""
+        sl = sorted(self.slacks(w).items(), key=lambda kv: -kv[1])
+        out = []
+        for name, x in sl[:top]:
+            if x <= 1e-6:
+                break
+            scale, unit, words = self._slack_info[name]
+            out.append(f"{words} by {x * scale:.3g} {unit}".rstrip())
+        return out
 
     def unpack(self, w) -> dict:
         w = np.asarray(w, float).ravel()
@@ -590,24 +635,41 @@ class Transcription:
         return float(np.max(np.maximum(0, np.maximum(self.lbg - g, g - self.ubg)))) if g.size \
             else 0.0
 
-    def solve(self, w0, progress=None, max_iter=3000, tol=1e-8, print_level=0):
-        """Ipopt from the scaled start w0, with the derivative functions of ``derivatives()``."""
+    def solve(self, w0, progress=None, max_iter=3000, tol=1e-8, print_level=0, deadline=None,
+              options=None):
+        """Ipopt from the scaled start w0, with the derivative functions of ``derivatives()``.
+
+        ``deadline``: ``time.perf_counter()`` value by which Ipopt must stop (its
+        ``max_wall_time``, set once the NLP is built; None: no limit). ``options``: further Ipopt
+        options.
+        An iteration callback is always installed: it reports progress (if ``progress`` is
+        given) and stops Ipopt at the next iteration once a signal was received
+        (``vaultopt._interrupt``); after Ipopt returns, :func:`vaultopt._interrupt.check` raises
+        :class:`~vaultopt._interrupt.Interrupted` so that nothing after an interrupt runs.
+        """
         t0 = _time.perf_counter()
         nlp, extra = self.derivatives()
-        opts = {"print_time": False, **extra,
-                "ipopt": {"max_iter": max_iter, "tol": tol, "print_level": print_level, "sb": "yes",
-                          "linear_solver": "mumps", "mu_strategy": MU_STRATEGY,
-                          "acceptable_tol": 1e-6, "acceptable_iter": 10,
-                          "nlp_scaling_method": "gradient-based"}}
-        cb = None
-        if progress is not None:
-            cb = _Progress(self, progress)
-            opts["iteration_callback"] = cb
-            opts["iteration_callback_step"] = 1
+        interrupt.check()
+        ipopt = {"max_iter": int(max_iter), "tol": tol, "print_level": print_level, "sb": "yes",
+                 "linear_solver": "mumps", "mu_strategy": MU_STRATEGY,
+                 "acceptable_tol": 1e-6, "acceptable_iter": 10,
+                 "nlp_scaling_method": "gradient-based"}
+        ipopt.update(options or {})
+        if deadline is not None:
+            ipopt["max_wall_time"] = max(float(deadline - _time.perf_counter()), 1e-3)
+        cb = _Callback(self, progress)
+        opts = {"print_time": False, **extra, "ipopt": ipopt, "iteration_callback": cb,
+                "iteration_callback_step": 1}
         solver = ca.nlpsol("vault_nlp", "ipopt", nlp, opts)
+        interrupt.check()
         t_build = _time.perf_counter() - t0
         t0 = _time.perf_counter()
-        sol = solver(x0=w0, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        try:
+            sol = solver(x0=w0, lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
+        except Exception:
+            interrupt.check()   # an interrupt inside Ipopt can surface as a solver error
+            raise
+        interrupt.check()
         t_solve = _time.perf_counter() - t0
         st = solver.stats()
         w = np.asarray(sol["x"]).ravel()
@@ -618,14 +680,16 @@ class Transcription:
                     n_variables=int(self.w.shape[0]), n_constraints=int(self.g.shape[0]))
 
 
-class _Progress(ca.Callback):
-    """Ipopt iteration callback: calls progress(iteration, peak height, infeasibility)."""
+class _Callback(ca.Callback):
+    """Ipopt iteration callback: stops Ipopt once a signal was received
+    (``interrupt.requested()``) and calls progress(iteration, peak height, infeasibility) every
+    ``every`` iterations if ``fn`` is given."""
 
-    def __init__(self, tr: Transcription, fn, every=10):
+    def __init__(self, tr: Transcription, fn=None, every=10):
         ca.Callback.__init__(self)
         self.tr, self.fn, self.every, self.it = tr, fn, every, 0
         self.nx, self.ng = tr.w.shape[0], tr.g.shape[0]
-        self.construct("vault_progress", {})
+        self.construct("vault_iteration", {})
 
     def get_n_in(self):
         return ca.nlpsol_n_out()
@@ -650,7 +714,9 @@ class _Progress(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def eval(self, arg):
-        if self.it % self.every == 0:
+        if interrupt.requested():
+            return [1]      # non-zero: Ipopt stops (User_Requested_Stop)
+        if self.fn is not None and self.it % self.every == 0:
             w = np.asarray(arg[0]).ravel()
             g = np.asarray(arg[2]).ravel()
             inf = float(np.max(np.maximum(0, np.maximum(self.tr.lbg - g, g - self.tr.ubg))))
