@@ -76,10 +76,11 @@ def test_limits_hold_on_the_resimulated_trajectory(problem, result):
     assert np.max(c["Rn_N"]) <= lim.pole_force_max
     assert np.max(c["max_bending_Nm"]) <= lim.pole_moment_max + 20.0
     assert np.min(c["lowest_y_m"]) >= 0.2 - 0.005
-    # Hill torque-velocity on the shoulder: M2 <= M0 (1 - w / w0) when concentric
-    M0, w0 = lim.M2_max, lim.M2_omega0
-    conc = c["M2_Nm"] - M0 * (1 - c["dtheta_radps"] / w0)
-    assert np.max(conc) <= 25.0
+    # Hill torque-velocity, wrist and shoulder: |M| <= M0 (1 - |w| / w0) when concentric
+    for M, w, M0, w0 in ((c["M1_Nm"], c["dbeta_radps"], lim.M1_max, lim.M1_omega0),
+                         (c["M2_Nm"], c["dtheta_radps"], lim.M2_max, lim.M2_omega0)):
+        conc = np.maximum(M - M0 * (1 - w / w0), -M - M0 * (1 + w / w0))
+        assert np.max(conc) <= 25.0
     # muscle work within 20 % of the take-off energy (above ground)
     E0 = c["E_total_J"][0] - 70 * 9.81 * 0.2
     assert s["W1_pos_J"] + s["W2_pos_J"] <= lim.work_fraction_max * E0 * 1.02
@@ -88,6 +89,19 @@ def test_limits_hold_on_the_resimulated_trajectory(problem, result):
     assert abs(s["phi_release_rad"]) <= lim.release_phi_max + 0.01
     assert s["body_angle_release_rad"] >= lim.release_body_min - 0.01
     assert s["com_vx_release_mps"] < 0 and s["in_bar_zone"]
+
+
+def test_limits_hold_at_takeoff(problem, result):
+    """At t = 0 (no Radau point there; the state fixed, the torque and its rate free) the
+    wrist's torque-velocity and rate limits hold on the re-simulation as at every other mesh
+    point: before they were imposed there, the reference optimum exceeded the wrist's
+    torque-velocity limit by 85 N m at take-off."""
+    lim, c = problem.limits, result.sim.columns
+    M1, w = c["M1_Nm"][0], c["dbeta_radps"][0]
+    excess = max(M1 - lim.M1_max * (1 - w / lim.M1_omega0),
+                 -M1 - lim.M1_max * (1 + w / lim.M1_omega0))
+    assert excess <= 0.5, excess
+    assert abs(w) <= lim.omega_max * (1 + 1e-3)
 
 
 def test_no_free_energy(result):
@@ -133,13 +147,16 @@ def test_infeasible_problem_reports_violated_limits_in_words():
     """Shoulder torque capped at 40 N m cannot invert the body: not converged; the feasibility
     phase finds the closest vault, and the report names what it misses, with numbers and units
     (the limits are stricter than the simulator's own valid-vault criterion, so its
-    re-simulation may still be called valid)."""
-    p = coarse(limits={"M2_max": 40.0})
+    re-simulation may still be called valid). No finer mesh is allowed here
+    (verdict_max_mesh = 12): the verdict says it is not proven."""
+    p = coarse(limits={"M2_max": 40.0}, optimisation={"verdict_max_mesh": MESH})
     r = optimise(p, diagnose=False)
-    assert not r.converged
+    assert not r.converged and not r.valid
     assert r.stats["solved"] == "infeasible", r.message
     assert r.violations, r.message
-    assert "no vault meets every limit" in r.message
+    assert r.message.startswith("no valid vault found, not proven infeasible")
+    assert "closest vault found" in r.message
+    assert r.stats["verdict"]["meshes"] == [MESH]
     text = " ".join(r.violations)
     assert any(u in text for u in (" N m", " rad", " m/s", " J", " L", " m"))
 
@@ -147,13 +164,14 @@ def test_infeasible_problem_reports_violated_limits_in_words():
 def test_feasibility_phase_recovers_a_feasible_problem(problem, result):
     """On a feasible problem the elastic phase meets every limit (zero slacks), and the solve
     from its solution converges to the optimum found directly."""
-    from vaultopt.solve.collocation import Transcription
-    from vaultopt.solve.optimise import _feasibility_phase, _spec
+    from vaultopt.solve.optimise import FEASIBLE_SLACK, _Run, _elastic
     sim0 = wf.simulate_problem(problem)
-    tr = Transcription(_spec(problem))
-    out, how = _feasibility_phase(problem, None, tr, sim0.columns, problem.torques,
-                                  float(sim0.release_time), None)
-    assert how == "recovered" and out["success"]
+    run = _Run(problem, None, None, None)
+    el, oe = _elastic(run, None, (sim0.columns, problem.torques, float(sim0.release_time)))
+    assert oe["success"] and max(el.slacks(oe["w"]).values()) <= FEASIBLE_SLACK
+    tr = run.transcription(None)
+    out = run.solve(tr, tr.pack(el.unpack(oe["w"])), "from the feasibility phase")
+    assert out["success"]
     assert float(tr.report_f(out["w"])[0]) == pytest.approx(result.peak_height_m, abs=0.01)
 
 
@@ -170,6 +188,11 @@ def test_free_pole_keeps_the_takeoff_chord_ratio():
     t = p.takeoff
     assert r.x0[1] == pytest.approx(t.y) and r.x0[2] == pytest.approx(t.phi)
     assert r.x0[4] == pytest.approx(t.vx) and r.x0[5] == pytest.approx(t.vy)
+    # the command says which pole it chose
+    from vaultopt.cli.optimise import summary_lines
+    lines = summary_lines(p, r)
+    assert f"chosen pole: stiffness {r.pole.stiffness:.0f} N m^2, length {r.pole.length:.3f} m" \
+        in lines, lines
 
 
 def test_mesh_refinement_when_verification_fails():

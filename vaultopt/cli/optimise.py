@@ -5,10 +5,13 @@ import logging
 import sys
 from pathlib import Path
 
+from vaultopt._interrupt import handle_signals
 from vaultopt.cli.errors import UserError
+from vaultopt.model.takeoff import speed_angle
 from vaultopt.problem.parse import load_problem
 from vaultopt.results.writing import init_from_result, write_optimisation
 from vaultopt.solve.optimise import optimise
+from vaultopt.solve.simulate import OUTCOMES
 
 
 def register(add):
@@ -18,6 +21,11 @@ def register(add):
     s.add_argument("--init", metavar="DIR", help="warm start from an earlier result directory")
     s.add_argument("--force", action="store_true", help="replace an existing output directory")
     s.add_argument("--quiet", action="store_true", help="no progress lines")
+    s.add_argument("--time-limit", type=float, metavar="SECONDS",
+                   help="stop after this wall-clock time and report the closest vault found "
+                   "(default: optimisation.time_limit of the problem, 60 s)")
+    s.add_argument("--max-iter", type=int, metavar="N",
+                   help="Ipopt iterations per solve (default: optimisation.max_iter, 500)")
     s.set_defaults(func=cmd_optimise)
 
 
@@ -26,30 +34,73 @@ def cmd_optimise(a) -> int:
     out = Path(a.out) if a.out else Path("results") / prob.name
     if out.exists() and not a.force:
         raise UserError(f"{out}: already exists; not overwritten (use --force to replace it)")
+    if a.time_limit is not None and not a.time_limit > 0:
+        raise UserError(f"--time-limit: must be > 0 (got {a.time_limit:g})")
+    if a.max_iter is not None and a.max_iter < 1:
+        raise UserError(f"--max-iter: must be >= 1 (got {a.max_iter})")
     init = init_from_result(a.init, prob) if a.init else None
     if not a.quiet:   # the optimiser's progress lines (logging, vaultopt.solve.optimise)
         logging.basicConfig(level=logging.INFO, format="%(message)s", stream=sys.stdout)
     progress = None if a.quiet else (
         lambda it, h, inf: print(f"  iteration {it:4d}  height {h:7.3f} m  "
                                  f"infeasibility {inf:.1e}", flush=True))
-    res = optimise(prob, init=init, progress=progress)
-    write_optimisation(prob, res, out, force=a.force, argv=sys.argv)
-    s = res.sim.summary
-    if res.converged:
-        state, what = "converged", "optimal peak CoM height"
-    elif res.stats.get("solved") == "infeasible":
-        state, what = "NO VAULT MEETS EVERY LIMIT", "closest vault: peak CoM height"
-    else:
-        state, what = "NOT CONVERGED", "last iterate: peak CoM height"
-    print(f"{state} ({res.status}); {what} {res.peak_height_m:.3f} m "
-          f"(re-simulated {s['peak_height_m']:.3f} m) at x = {res.peak_x_m:+.3f} m, "
-          f"release {res.T:.3f} s, {s['decathlon_points']} decathlon points")
-    print(f"work: wrist {s['W1_pos_J']:.0f} J, shoulder {s['W2_pos_J']:.0f} J positive; "
-          f"peak power {s['P1_peak_W']:.0f} W / {s['P2_peak_W']:.0f} W; min chord "
-          f"{s['min_chord_ratio']:.3f} L; peak Rn {s['max_Rn_N']:.0f} N")
-    print(f"solver: {res.stats['iterations']} iterations, {res.stats['wall_time_s']:.1f} s, "
-          f"mesh {res.stats['mesh_intervals']} x {res.stats['degree']}")
-    if res.message:
-        print(f"note: {res.message}")
+    # a signal stops the run at once (Ipopt and IDAS included) and nothing is written
+    with handle_signals():
+        res = optimise(prob, init=init, progress=progress, time_limit=a.time_limit,
+                       max_iter=a.max_iter)
+        write_optimisation(prob, res, out, force=a.force, argv=sys.argv)
+    for line in summary_lines(prob, res):
+        print(line)
     print(f"wrote {out}/ (solution.json, trajectory.csv, torques.csv)")
     return 0 if res.converged else 1
+
+
+def summary_lines(prob, res) -> list:
+    """What the terminal says about a result. A height is headlined only for a valid vault
+    (every limit met, the re-simulation a valid vault); otherwise "NO VALID VAULT" and the
+    closest vault's numbers, labelled as such."""
+    s, st = res.sim.summary, res.stats
+    rh = s["peak_height_m"]
+    resim = f"{rh:.3f} m" if rh == rh else "not available"
+    lines = []
+    if res.valid:
+        state = ("converged" if st.get("verified") else
+                 "converged, NOT VERIFIED by the re-simulation")
+        lines.append(f"{state} ({res.status}); optimal peak CoM height {res.peak_height_m:.3f} m "
+                     f"(re-simulated {resim}) at x = {res.peak_x_m:+.3f} m, release "
+                     f"{res.T:.3f} s, {s['decathlon_points']} decathlon points")
+        what = ""
+    else:
+        cap = st.get("cap")
+        if st.get("solved") == "infeasible":
+            why = "no vault meets every limit"
+        elif cap == "time":
+            why = f"time limit of {st['time_limit_s']:g} s reached before a verdict"
+        elif cap == "iterations":
+            why = f"iteration limit of {st['max_iter']} per solve reached before a verdict"
+        elif res.converged:
+            why = f"the re-simulated vault is {res.sim.outcome}"
+        else:
+            why = f"not converged: {res.status}"
+        lines.append(f"NO VALID VAULT ({why})")
+        lines.append(f"closest vault found (not valid; re-simulated: {res.sim.outcome}, "
+                     f"{OUTCOMES.get(res.sim.outcome, res.sim.reason)}): peak CoM height "
+                     f"{res.peak_height_m:.3f} m in the optimiser, re-simulated {resim}, "
+                     f"release {res.T:.3f} s")
+        what = "closest vault: "
+    lines.append(f"{what}work: wrist {s['W1_pos_J']:.0f} J, shoulder {s['W2_pos_J']:.0f} J "
+                 f"positive; peak power {s['P1_peak_W']:.0f} W / {s['P2_peak_W']:.0f} W; min "
+                 f"chord {s['min_chord_ratio']:.3f} L; peak Rn {s['max_Rn_N']:.0f} N")
+    free = prob.optimisation.free
+    if "stiffness" in free or "length" in free:
+        lines.append(f"{what or 'chosen '}pole: stiffness {res.pole.stiffness:.0f} N m^2, "
+                     f"length {res.pole.length:.3f} m")
+    if "speed" in free or "angle" in free:
+        nq = len(res.x0) // 2
+        sp, an = speed_angle(res.x0[nq], res.x0[nq + 1])
+        lines.append(f"{what or 'chosen '}take-off: speed {sp:.2f} m/s, angle {an:.3f} rad")
+    lines.append(f"solver: {st['iterations']} iterations in {len(st.get('solves', []))} solves, "
+                 f"{st['wall_time_s']:.1f} s, mesh {st['mesh_intervals']} x {st['degree']}")
+    if res.message:
+        lines.append(f"note: {res.message}")
+    return lines

@@ -126,7 +126,11 @@ OPTIMISATION = (
                                                     lt=1.5707963267948966)),
     S("T_min", 0.5, "s", words="shortest pole-support phase", rng=dict(gt=0)),
     S("T_max", 2.0, "s", words="longest pole-support phase", rng=dict(gt=0)),
-    S("max_iter", 3000, kind="integer", words="Ipopt iterations", rng=dict(ge=1)),
+    S("max_iter", 500, kind="integer", words="Ipopt iterations per solve", rng=dict(ge=1)),
+    S("time_limit", 60.0, "s", words="wall-clock time of one optimisation run",
+      rng=dict(gt=0)),
+    S("verdict_max_mesh", 48, kind="integer", words="finest mesh tried before an infeasible "
+      "verdict", rng=dict(ge=1)),
     S("tol", 1e-8, words="Ipopt tolerance", rng=dict(gt=0)),
     S("verify_tolerance", 0.01, "m", words="re-simulated height agreement", rng=dict(gt=0)),
     S("max_refinements", 3, kind="integer", words="mesh-refinement passes", rng=dict(ge=0)),

@@ -178,6 +178,8 @@ class Optimisation:
     T_min: float = OPTIMISATION_DEFAULTS["T_min"]
     T_max: float = OPTIMISATION_DEFAULTS["T_max"]
     max_iter: int = OPTIMISATION_DEFAULTS["max_iter"]
+    time_limit: float = OPTIMISATION_DEFAULTS["time_limit"]
+    verdict_max_mesh: int = OPTIMISATION_DEFAULTS["verdict_max_mesh"]
     tol: float = OPTIMISATION_DEFAULTS["tol"]
     verify_tolerance: float = OPTIMISATION_DEFAULTS["verify_tolerance"]
     max_refinements: int = OPTIMISATION_DEFAULTS["max_refinements"]

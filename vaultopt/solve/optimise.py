@@ -12,21 +12,25 @@
 """
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import sys
+import tempfile
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+import vaultopt._interrupt as interrupt
 from vaultopt.model.pole import ELLIPTIC_F, PoleProperties
 from vaultopt.model.takeoff import speed_angle
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.model.vault import POLE_NAMES
-from vaultopt.problem.parse import problem_from_dict
 from vaultopt.problem.types import Problem
 from vaultopt.solve import workflows as wf
-from vaultopt.solve.collocation import Spec, Transcription
-from vaultopt.solve.simulate import SimResult
+from vaultopt.solve.collocation import ELASTIC_WEIGHTS, Spec, Transcription
+from vaultopt.solve.simulate import OUTCOMES, SimResult
 
 log = logging.getLogger(__name__)
 
@@ -46,10 +50,17 @@ class OptimiseResult:
     stats: dict
     violations: list
     nlp: dict = field(default_factory=dict)
+    solver_log: str = ""     #: what IDAS / Ipopt wrote on the C-level stderr (never shown)
 
     @property
     def resimulated_peak_height_m(self):
         return self.sim.summary["peak_height_m"]
+
+    @property
+    def valid(self) -> bool:
+        """A vault that meets every limit (converged) and re-simulates as a valid vault: the
+        only kind whose height is an achieved height."""
+        return bool(self.converged and self.sim.outcome == "valid")
 
 
 def guess_from_trajectory(tr: Transcription, cols: dict, torques, T: float) -> np.ndarray:
@@ -109,48 +120,267 @@ class _Attempt:
     how: str                # "direct", "recovered" or "infeasible"
 
 
-def _spec(problem: Problem, mesh=None, elastic=False) -> Spec:
+def _spec(problem: Problem, mesh=None, elastic=False, least_work=False) -> Spec:
     return Spec(model=wf.model_for(problem), stiffness=problem.pole.stiffness,
                 length=problem.pole.length, inv_axial=problem.pole.inv_axial,
                 x0=problem.takeoff_state, limits=problem.limits, opt=problem.optimisation,
                 release_chord_ratio=problem.simulation.release_chord_ratio, mesh=mesh,
-                elastic=elastic)
+                elastic=elastic, least_work=least_work)
 
 
 #: an elastic solution whose largest slack (scaled units) is below this meets every limit
 FEASIBLE_SLACK = 1e-6
+#: the verdict tries a finer mesh while the least violation on the last one fell below this
+#: fraction of the coarser mesh's; otherwise it has stopped shrinking (docs/optimisation.md)
+SHRINK = 0.7
+#: share of the time left that the first solve may take: the rest is kept for a verdict
+FIRST_SOLVE_SHARE = 0.5
+#: Ipopt statuses that mean a cap stopped the solve (not an answer about the problem)
+CAP_STATUSES = {"Maximum_Iterations_Exceeded": "iterations",
+                "Maximum_WallTime_Exceeded": "time", "Maximum_CpuTime_Exceeded": "time",
+                "User_Requested_Stop": "time"}
 
 
-def _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress):
-    """After a failed solve: the elastic problem (every limit with a slack, least weighted
-    violation; collocation.ELASTIC_WEIGHTS), from the same guess.
+def _call(f, *a, **k):
+    """A CasADi or IDAS call, then :func:`vaultopt._interrupt.check`: nothing runs after an
+    interrupt (CasADi can turn the signal's exception into its own error, or swallow it)."""
+    try:
+        r = f(*a, **k)
+    except Exception:
+        interrupt.check()
+        raise
+    interrupt.check()
+    return r
 
-    Returns (out, how): how = "recovered" if the elastic solution meets every limit and the
-    original problem, solved again from it, converges ("out" is that solve); "infeasible" if
-    the least violation found is not zero ("out" is the elastic solution, mapped onto ``tr``);
-    None if the elastic solve fails too.
+
+class _Run:
+    """What one optimise() call shares between its solves: the problem, the caps (time limit,
+    iterations per solve), the progress callback, the record of every Ipopt solve and what the
+    integrator and the solver wrote on the C-level stderr (kept for the result, never shown)."""
+
+    def __init__(self, problem: Problem, progress, time_limit, max_iter):
+        o = problem.optimisation
+        self.problem, self.progress, self.tol = problem, progress, o.tol
+        self.max_iter = int(o.max_iter if max_iter is None else max_iter)
+        self.time_limit = float(o.time_limit if time_limit is None else time_limit)
+        self.t0 = time.perf_counter()
+        self.end = self.t0 + self.time_limit
+        self.cap = None          # "time" or "iterations" once a cap stopped a solve
+        self.solves = []
+        self.stderr = []
+
+    def left(self) -> float:
+        return self.end - time.perf_counter()
+
+    def expired(self) -> bool:
+        if self.left() <= 0.0:
+            self.cap = "time"
+            return True
+        return False
+
+    @contextlib.contextmanager
+    def quiet(self):
+        """The C-level stderr (fd 2: SUNDIALS, Ipopt, CasADi) into a temporary file whose text
+        is kept in ``self.stderr``."""
+        try:
+            sys.stderr.flush()
+        except (AttributeError, ValueError):  # pragma: no cover - no usable sys.stderr
+            pass
+        saved = os.dup(2)
+        with tempfile.TemporaryFile() as f:
+            os.dup2(f.fileno(), 2)
+            try:
+                yield
+            finally:
+                os.dup2(saved, 2)
+                os.close(saved)
+                f.seek(0)
+                text = f.read().decode(errors="replace")
+                if text.strip():
+                    self.stderr.append(text)
+
+    def transcription(self, mesh, **kw) -> Transcription:
+        return _call(Transcription, _spec(self.problem, mesh, **kw))
+
+    def solve(self, tr: Transcription, w0, what: str, share: float = 1.0) -> dict:
+        """One Ipopt solve within the caps: ``max_iter`` iterations and the time left (``share``
+        of it). Ipopt's default start options also for warm starts: a start kept close to the
+        bounds (bound_push, bound_frac 1e-6) was measured to cost 137 s against 12 s (light
+        athlete, elastic, 12 -> 24 intervals: MUMPS on a nearly singular system)."""
+        deadline = time.perf_counter() + share * max(self.left(), 0.0)
+        with self.quiet():
+            out = _call(tr.solve, w0, progress=self.progress, max_iter=self.max_iter,
+                        tol=self.tol, deadline=deadline)
+        cap = CAP_STATUSES.get(out["status"])
+        if cap and not out["success"] and self.cap != "time":
+            self.cap = cap     # the time limit, once hit, is what stopped the run
+        out["what"] = what
+        self.solves.append(dict(what=what, mesh_intervals=tr.N, status=out["status"],
+                                iterations=out["iterations"], build_time_s=out["t_build_s"],
+                                solve_time_s=out["t_solve_s"]))
+        log.info(f"mesh {tr.N} intervals, {what}: {out['status']} after {out['iterations']} "
+                 f"iterations ({out['t_build_s'] + out['t_solve_s']:.1f} s)")
+        return out
+
+    def simulate(self, **kw) -> SimResult:
+        with self.quiet():
+            return _call(wf.simulate_problem, self.problem, **kw)
+
+
+def _elastic(run: _Run, mesh, guess):
+    """The elastic problem (every limit with a slack, least weighted violation;
+    collocation.ELASTIC_WEIGHTS) on ``mesh`` from ``guess`` = (columns, torques, T); returns
+    (transcription, solve output) or (transcription, None) if out of time."""
+    el = run.transcription(mesh, elastic=True)
+    if run.expired():
+        return el, None
+    w0 = _call(guess_from_trajectory, el, *guess)
+    return el, run.solve(el, w0, "feasibility phase (least violation of the limits)")
+
+
+def _least_violation(el: Transcription, w) -> float:
+    """The elastic objective's violation part: the weighted sum of the slacks (scaled)."""
+    return float(sum(ELASTIC_WEIGHTS.get(n, 1.0) * x for n, x in _call(el.slacks, w).items()))
+
+
+def _warm(tr: Transcription, w) -> tuple:
+    """(columns, torques, T) of a solution, to start another mesh from."""
+    sol = _call(tr.unpack, w)
+    T, prof = _profile_from(tr, sol)
+    return _solution_columns(tr, sol), prof, T
+
+
+def _finer(tr: Transcription) -> np.ndarray:
+    """Every interval of the mesh split in two."""
+    return np.repeat(tr.frac / 2.0, 2)
+
+
+def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool):
+    """After a failed first solve on ``tr``: is there a vault meeting every limit?
+
+    1. The feasibility phase on the same mesh (elastic problem). All slacks zero: the problem
+       is solved again from there ("recovered").
+    2. Otherwise, before any "infeasible" verdict, the elastic problem again on finer meshes
+       (every interval split in two), each warm started from the last least-violation vault,
+       while the least violation keeps shrinking (below ``SHRINK`` times the coarser mesh's), up
+       to ``optimisation.verdict_max_mesh`` intervals and within the time limit. A mesh that
+       meets every limit is solved again from there ("recovered").
+    3. Still infeasible: the least-work diagnosis on the finest mesh (``_least_work``), which
+       may find a vault within the work limit ("recovered") or gives the work threshold.
+
+    Returns (transcription, solve output, how, info): how is "recovered", "infeasible" (the
+    output is the least-violation vault of the finest mesh, mapped onto a transcription of the
+    original problem) or "failed" (no elastic solution: the first solve's last iterate).
     """
-    el = Transcription(_spec(problem, mesh, elastic=True))
-    o = problem.optimisation
-    oe = el.solve(guess_from_trajectory(el, cols, prof0, T0), progress=progress,
-                  max_iter=o.max_iter, tol=o.tol)
-    if not oe["success"]:
-        log.info(f"feasibility phase: Ipopt {oe['status']} after {oe['iterations']} iterations")
-        return None, None
-    sl = el.slacks(oe["w"])
-    worst = max(sl.values(), default=0.0)
-    w_tr = tr.pack(el.unpack(oe["w"]))
-    if worst <= FEASIBLE_SLACK:
-        log.info(f"feasibility phase: every limit met after {oe['iterations']} iterations; "
-            "solving again from there")
-        out = tr.solve(w_tr, progress=progress, max_iter=o.max_iter, tol=o.tol)
-        out["iterations"] += oe["iterations"]
-        out["t_build_s"] += oe["t_build_s"]
-        out["t_solve_s"] += oe["t_solve_s"]
-        return out, ("recovered" if out["success"] else None)
-    log.info(f"feasibility phase: no vault meets every limit (largest slack {worst:.3g})")
-    return dict(oe, w=w_tr, success=False, status="Infeasible (least-violation vault)",
-                constraint_violation=tr.max_violation(w_tr)), "infeasible"
+    o = run.problem.optimisation
+    info = dict(meshes=[], least_violation=[], misses=[], stopped="", least_work=None)
+    if run.expired():
+        info["stopped"] = "time limit"
+        return tr, first, "failed", info
+    el, oe = _elastic(run, tr.frac, guess)
+    prev = None
+    while True:
+        if oe is None or not oe["success"]:
+            info["stopped"] = ("time limit" if oe is None or CAP_STATUSES.get(oe["status"])
+                               == "time" else f"feasibility phase failed ({oe['status']})")
+            if not info["meshes"]:
+                return tr, first, "failed", info
+            break
+        total = _least_violation(el, oe["w"])
+        worst = max(_call(el.slacks, oe["w"]).values(), default=0.0)
+        info["meshes"].append(el.N)
+        info["least_violation"].append(total)
+        info["misses"] = _call(el.slack_words, oe["w"])
+        last = (el, oe)
+        if worst <= FEASIBLE_SLACK:
+            log.info(f"mesh {el.N} intervals: every limit met by the feasibility phase; solving "
+                     "again from there")
+            trN = tr if el.N == tr.N else run.transcription(el.frac)
+            out = run.solve(trN, _call(trN.pack, _call(el.unpack, oe["w"])),
+                            "from the feasibility phase's vault")
+            if out["success"]:
+                return trN, out, "recovered", info
+            info["stopped"] = f"the solve from a vault meeting every limit failed ({out['status']})"
+            return trN, out, "failed", info
+        log.info(f"mesh {el.N} intervals: least violation {total:.3g} ("
+                 + "; ".join(info["misses"]) + ")")
+        if prev is not None and total > SHRINK * prev:
+            info["stopped"] = "no longer shrinking"
+            break
+        if 2 * el.N > o.verdict_max_mesh:
+            info["stopped"] = f"mesh cap ({o.verdict_max_mesh} intervals)"
+            break
+        if run.expired():
+            info["stopped"] = "time limit"
+            break
+        prev = total
+        el, oe = _elastic(run, _finer(el), _warm(el, oe["w"]))
+    el, oe = last
+    trF = tr if el.N == tr.N else run.transcription(el.frac)
+    w = _call(trF.pack, _call(el.unpack, oe["w"]))
+    out = dict(oe, w=w, success=False, status="Infeasible (least-violation vault)",
+               constraint_violation=_call(trF.max_violation, w))
+    if diagnose:
+        rec = _least_work(run, trF, _warm(el, oe["w"]), info)
+        if rec is not None:
+            return trF, rec, "recovered", info
+    return trF, out, "infeasible", info
+
+
+def _least_work(run: _Run, tr: Transcription, guess, info: dict):
+    """The least-work diagnosis of an infeasible problem, on the mesh of ``tr``: the work limit
+    removed, every other limit kept, the positive joint work minimised (collocation.Spec
+    least_work). Its optimum is the work a valid vault needs: above the limit, the work limit is
+    what cannot be met, and by how much (``info["least_work"]``, in words); within the limit,
+    that vault meets every limit and the problem is solved again from it (the solve output is
+    returned: the verdict was wrong). Returns None otherwise."""
+    lim = run.problem.limits
+    if run.expired():
+        info["least_work"] = dict(text="the least-work diagnosis was not run (time limit)")
+        return None
+    lw = run.transcription(tr.frac, least_work=True)
+    if run.expired():
+        info["least_work"] = dict(text="the least-work diagnosis was not run (time limit)")
+        return None
+    out = run.solve(lw, _call(guess_from_trajectory, lw, *guess),
+                    "least-work diagnosis (no work limit)")
+    if not out["success"]:
+        info["least_work"] = dict(
+            status=out["status"],
+            text=("even without the muscle-work limit no vault meeting the other limits was "
+                  f"found ({out['status']}): the take-off, the pole or the other limits are "
+                  "what cannot be met"))
+        return None
+    rep = _call(lw.report_f, out["w"])
+    W, E0 = float(np.sum(np.asarray(rep[2]))), float(rep[5])
+    frac = W / E0
+    info["least_work"] = dict(work_J=W, takeoff_energy_J=E0, fraction=frac,
+                              limit=lim.work_fraction_max)
+    if W <= lim.work_fraction_max * E0 + 1e-3:
+        log.info(f"least-work diagnosis: a vault with {frac:.1%} work meets every limit; "
+                 "solving again from it")
+        out2 = run.solve(tr, _call(tr.pack, _call(lw.unpack, out["w"])),
+                         "from the least-work vault")
+        if out2["success"]:
+            info["least_work"]["text"] = (
+                f"the least-work solve found a vault with {_pct(frac)} of the take-off energy "
+                "as muscle work, within the limit: the problem was solved from it")
+            return out2
+        info["least_work"]["text"] = (
+            f"the least-work solve found a vault with {_pct(frac)} of the take-off energy as "
+            f"muscle work, within the limit, but the solve from it failed ({out2['status']})")
+        return None
+    info["least_work"]["text"] = (
+        f"a valid vault needs at least {_pct(frac)} of the take-off energy as muscle work "
+        f"({W:.0f} J of {E0:.0f} J); the limit is {_pct(lim.work_fraction_max)}")
+    log.info("least-work diagnosis: " + info["least_work"]["text"])
+    return None
+
+
+def _pct(f: float) -> str:
+    """A fraction as a percentage with one decimal, without a trailing .0 ("20 %", "20.1 %")."""
+    s = f"{100 * f:.1f}"
+    return (s[:-2] if s.endswith(".0") else s) + " %"
 
 
 def _profile_from(tr: Transcription, sol: dict) -> tuple:
@@ -159,7 +389,7 @@ def _profile_from(tr: Transcription, sol: dict) -> tuple:
     return T, TorqueProfile(t, sol["U"])
 
 
-def _refine_mesh(tr: Transcription, sol: dict, problem: Problem, pole: PoleProperties,
+def _refine_mesh(run, tr: Transcription, sol: dict, pole: PoleProperties,
                  prof: TorqueProfile, n_split: int) -> np.ndarray:
     """Split the ``n_split`` intervals with the largest local error.
 
@@ -173,11 +403,12 @@ def _refine_mesh(tr: Transcription, sol: dict, problem: Problem, pole: PolePrope
     """
     T = float(sol["T"][0])
     scale = np.array([1.0, 1.0] + [0.3] * (tr.m.nq - 2) + [3.0] * tr.m.nq)
-    simr = wf.simulator_for(problem)
+    simr = wf.simulator_for(run.problem)
     err = np.zeros(tr.N)
     for i in range(tr.N):
-        out = simr.propagate(pole, sol["X_mesh"][i], sol["Z_mesh"][i], tr.mesh_t[i] * T,
-                             tr.mesh_t[i + 1] * T, prof)
+        with run.quiet():
+            out = _call(simr.propagate, pole, sol["X_mesh"][i], sol["Z_mesh"][i],
+                        tr.mesh_t[i] * T, tr.mesh_t[i + 1] * T, prof)
         err[i] = (np.inf if out is None
                   else np.max(np.abs(sol["X_mesh"][i + 1] - out[0]) / scale))
     worst = set(np.argsort(-err)[:n_split].tolist())
@@ -209,91 +440,113 @@ def _check_release_chord(sim: SimResult, ratio: float, tol: float = 1e-3) -> Non
         sim.summary["outcome"], sim.summary["outcome_reason"] = sim.outcome, sim.reason
 
 
-def _diagnose(problem: Problem, cols, prof0, T0, progress) -> str | None:
-    """After a failed solve: is the muscle-work limit what makes the problem infeasible?
+def _evaluate(run: _Run, tr: Transcription, out: dict, how: str) -> _Attempt:
+    """Unpack a solve and re-simulate it (release at its T)."""
+    problem = run.problem
+    sol = _call(tr.unpack, out["w"])
+    T, prof = _profile_from(tr, sol)
+    pole = PoleProperties(float(sol["B"][0]), float(sol["L"][0]), problem.pole.axial_stiffness)
+    x0 = np.asarray(_call(tr.x0_f, out["w"]), float).ravel()
+    # release at the optimal release time T (a decision variable): near the straight pole
+    # the wrist rate rises steeply (psi_top ~ sqrt(L - l)), and releasing by the chord
+    # criterion a few microseconds after T would report the state just past the NLP's
+    sim = run.simulate(torques=prof, pole=pole, x0=x0, release_time=T,
+                       t_max=max(problem.simulation.t_max, 1.5 * T))
+    _check_release_chord(sim, problem.simulation.release_chord_ratio)
+    if not out["success"] and not np.isfinite(sim.summary["peak_height_m"]):
+        # an invalid iterate whose vault does not last until its T: what the same torques do
+        # when the athlete lets go as the pole straightens (the chord criterion)
+        alt = run.simulate(torques=prof, pole=pole, x0=x0)
+        if alt.released:
+            alt.reason = (f"{alt.reason}; re-simulated with release as the pole straightens "
+                          f"(t = {alt.release_time:.3f} s), as the vault does not last until "
+                          f"the iterate's release time {T:.3f} s ({sim.outcome}: {sim.reason})")
+            alt.summary["outcome_reason"] = alt.reason
+            sim = alt
+    rep = _call(tr.report_f, out["w"])
+    ph, px = float(rep[0]), float(rep[1])
+    return _Attempt(tr, out, sol, T, prof, pole, x0, sim, ph, px, how)
 
-    Solves once more with twice the allowed work fraction; if that converges, says so in words.
-    """
-    lim = problem.limits
-    d = problem.to_dict()
-    frac = 2.0 * lim.work_fraction_max
-    d.setdefault("limits", {})["work_fraction_max"] = frac
-    d.setdefault("optimisation", {})["max_refinements"] = 0
-    try:
-        relaxed = problem_from_dict(d, path=problem.path)
-    except Exception:  # pragma: no cover - the relaxed dict is the problem's own
-        return None
-    tr = Transcription(_spec(relaxed))
-    out = tr.solve(guess_from_trajectory(tr, cols, prof0, T0), progress=progress,
-                   max_iter=relaxed.optimisation.max_iter, tol=relaxed.optimisation.tol)
-    if not out["success"]:
-        return (f"still infeasible with the muscle-work limit doubled to {frac:.0%} of the "
-                "take-off energy: the take-off, pole or other limits do not admit a valid vault")
-    h = float(tr.report_f(out["w"])[0])
-    return (f"a valid vault exists if the muscle-work limit is raised to {frac:.0%} of the "
-            f"take-off energy (peak {h:.2f} m): the {lim.work_fraction_max:.0%} work limit is "
-            "what this athlete, pole and take-off cannot meet")
+
+def _mesh_words(info: dict) -> str:
+    """The verdict's meshes in words: "least violation 0.068 on 12 -> 0.035 on 24 intervals"."""
+    steps = " -> ".join(f"{v:.2g} on {n}" for n, v in zip(info["meshes"],
+                                                           info["least_violation"]))
+    return (f"least violation (weighted sum of the limits' slacks, scaled units) {steps} "
+            "intervals")
 
 
-def optimise(problem: Problem, init=None, progress=None, diagnose=True) -> OptimiseResult:
+def _conclusive(info: dict) -> bool:
+    """An infeasible verdict is conclusive when the least violation stopped shrinking."""
+    return info["stopped"] == "no longer shrinking"
+
+
+def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_limit=None,
+             max_iter=None) -> OptimiseResult:
     """Optimal torques (and pole / take-off where free) for ``problem``; see module docstring.
 
     ``init``: None, or (trajectory columns, TorqueProfile, T) of an earlier result.
     ``progress(iteration, height, infeasibility)``: called every few Ipopt iterations.
-    ``diagnose``: after a failure, solve once more with the work limit doubled and say whether
-    that limit is what makes the problem infeasible.
+    ``diagnose``: for an infeasible problem, the least-work solve (the muscle work a valid vault
+    needs) on the finest mesh tried.
+    ``time_limit`` (s), ``max_iter`` (Ipopt iterations per solve): instead of
+    ``optimisation.time_limit`` / ``max_iter``. Hitting either is reported like an infeasible
+    verdict: the closest vault found and what it misses.
     """
     o = problem.optimisation
-    t_start = time.perf_counter()
+    run = _Run(problem, progress, time_limit, max_iter)
     if init is None:
-        sim0 = wf.simulate_problem(problem)
-        cols, prof0, T0 = sim0.columns, problem.torques, float(sim0.release_time)
+        sim0 = run.simulate()
+        guess = (sim0.columns, problem.torques, float(sim0.release_time))
         log.info(f"initial guess: hand-tuned profile simulated ({sim0.outcome}, "
-            f"peak {sim0.summary['peak_height_m']:.3f} m, release {T0:.3f} s)")
+                 f"peak {sim0.summary['peak_height_m']:.3f} m, release {guess[2]:.3f} s)")
     else:
-        cols, prof0, T0 = init
-        log.info(f"initial guess: previous result (release {T0:.3f} s)")
-    T0 = float(np.clip(T0, o.T_min, o.T_max))
+        guess = tuple(init)
+        log.info(f"initial guess: previous result (release {guess[2]:.3f} s)")
+    guess = (guess[0], guess[1], float(np.clip(guess[2], o.T_min, o.T_max)))
     mesh = None
     stalled = False
     history = []
-    w0 = None
-    last = None
+    verdict = None
+    notes = []
+    last = None       # the last attempt (a re-simulated solve)
     for attempt in range(o.max_refinements + 1):
-        tr = Transcription(_spec(problem, mesh))
-        if w0 is None:
-            w0 = guess_from_trajectory(tr, cols, prof0, T0)
-        out = tr.solve(w0, progress=progress, max_iter=o.max_iter, tol=o.tol)
+        tr = run.transcription(mesh)
+        w0 = _call(guess_from_trajectory, tr, *guess)
+        out = run.solve(tr, w0, "first solve" if attempt == 0 else "refined mesh",
+                        share=FIRST_SOLVE_SHARE if attempt == 0 else 1.0)
         how = "direct"
         if not out["success"]:
-            log.info(f"mesh {tr.N} intervals: Ipopt {out['status']} after {out['iterations']} "
-                "iterations; trying a feasibility phase")
-            fo, fhow = _feasibility_phase(problem, mesh, tr, cols, prof0, T0, progress)
-            if fhow is not None:
-                fo["iterations"] += out["iterations"]
-                out, how = fo, fhow
-        sol = tr.unpack(out["w"])
-        T, prof = _profile_from(tr, sol)
-        pole = PoleProperties(float(sol["B"][0]), float(sol["L"][0]), problem.pole.axial_stiffness)
-        x0 = np.asarray(sol["X_mesh"][0], float)
-        # release at the optimal release time T (a decision variable): near the straight pole
-        # the wrist rate rises steeply (psi_top ~ sqrt(L - l)), and releasing by the chord
-        # criterion a few microseconds after T would report the state just past the NLP's
-        sim = wf.simulate_problem(problem, torques=prof, pole=pole, x0=x0, release_time=T,
-                                  t_max=max(problem.simulation.t_max, 1.5 * T))
-        _check_release_chord(sim, problem.simulation.release_chord_ratio)
-        ph, px = (float(v) for v in tr.report_f(out["w"])[:2])
-        rh = sim.summary["peak_height_m"]
+            if attempt == 0:
+                tr, out, how, verdict = _verdict(run, tr, out, guess, diagnose)
+            else:
+                # a refined mesh failed where the coarser one converged: its feasibility phase
+                # only; otherwise the coarser mesh's solution stays the answer
+                el, oe = _elastic(run, tr.frac, guess)
+                if (oe is not None and oe["success"]
+                        and max(_call(el.slacks, oe["w"]).values(), default=0) <= FEASIBLE_SLACK):
+                    o2 = run.solve(tr, _call(tr.pack, _call(el.unpack, oe["w"])),
+                                   "from the feasibility phase's vault")
+                    if o2["success"]:
+                        out, how = o2, "recovered"
+                if not out["success"]:
+                    notes.append(f"the solve on the refined mesh of {tr.N} intervals failed "
+                                 f"({out['status']}); the solution on {last.tr.N} intervals "
+                                 "is kept")
+                    break
+        last = _evaluate(run, tr, out, how)
+        mesh = tr.frac
+        ph, rh = last.peak_height, last.sim.summary["peak_height_m"]
         diff = abs(ph - rh) if np.isfinite(rh) else float("inf")
         history.append(dict(mesh_intervals=tr.N, iterations=out["iterations"],
                             status=out["status"], solved=how, peak_height_m=ph,
                             resimulated_peak_height_m=rh, difference_m=diff,
                             solve_time_s=out["t_solve_s"], build_time_s=out["t_build_s"]))
-        log.info(f"mesh {tr.N} intervals: {out['status']} after {out['iterations']} iterations "
-            f"({out['t_solve_s']:.2f} s); height {ph:.4f} m, re-simulated {rh:.4f} m "
-            f"(difference {diff * 100:.2f} cm)")
-        last = _Attempt(tr, out, sol, T, prof, pole, x0, sim, ph, px, how)
-        if not out["success"] or _verified(diff, sim, True, o.verify_tolerance):
+        log.info(f"mesh {tr.N} intervals: {out['status']}; height {ph:.4f} m, re-simulated "
+                 f"{rh:.4f} m (difference {diff * 100:.2f} cm)")
+        if not out["success"]:
+            break
+        if _verified(diff, last.sim, True, o.verify_tolerance):
             break
         if (len(history) >= 2 and diff <= o.verify_tolerance
                 and history[-2]["difference_m"] <= o.verify_tolerance):
@@ -304,27 +557,51 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True) -> Optim
             stalled = True
             break
         if attempt < o.max_refinements:
+            if run.expired():
+                notes.append("not refined further: time limit reached")
+                break
             # split the worst half of the intervals (splitting only a few was measured not
             # to converge: the optimum moves with the mesh and the error with it)
-            mesh = _refine_mesh(tr, sol, problem, pole, prof, max(2, (tr.N + 1) // 2))
+            mesh = _refine_mesh(run, tr, last.sol, last.pole, last.prof,
+                                max(2, (tr.N + 1) // 2))
             # warm start on the refined mesh from the current solution (as a trajectory)
-            w0 = None
-            cols = _solution_columns(tr, sol)
-            prof0, T0 = prof, T
+            guess = (_solution_columns(tr, last.sol), last.prof, last.T)
     tr, out, T, prof, pole, x0, sim = last.tr, last.out, last.T, last.prof, last.pole, last.x0, last.sim
     ph, px, how = last.peak_height, last.peak_x, last.how
     rh = sim.summary["peak_height_m"]
     verified = _verified(abs(ph - rh), sim, out["success"], o.verify_tolerance)
-    converged = out["success"]
-    viol = [] if converged else tr.violations(out["w"])
+    converged = bool(out["success"])
+    viol = [] if converged else _call(tr.violations, out["w"])
+    cap_words = {"time": f"the time limit of {run.time_limit:g} s",
+                 "iterations": f"the iteration limit of {run.max_iter} per solve"}
     msg = []
     if how == "infeasible":
-        msg.append("no vault meets every limit: the closest found (least weighted violation of "
+        if _conclusive(verdict):
+            msg.append(f"no valid vault: no vault meets every limit ({_mesh_words(verdict)}: "
+                       "no longer shrinking with a finer mesh)")
+        else:
+            why = (cap_words["time"] if verdict["stopped"] == "time limit"
+                   else f"the finest mesh allowed (optimisation.verdict_max_mesh = "
+                        f"{o.verdict_max_mesh})" if verdict["stopped"].startswith("mesh cap")
+                   else verdict["stopped"])
+            msg.append(f"no valid vault found, not proven infeasible: {_mesh_words(verdict)}, "
+                       f"still shrinking when the search was stopped by {why}; a finer mesh "
+                       "may find a valid vault")
+        msg.append(f"the closest vault found on {tr.N} intervals (least weighted violation of "
                    "the limits, the model's equations exact) misses")
         msg += viol
     elif not converged:
-        msg.append(f"Ipopt did not converge ({out['status']})")
+        if run.cap:
+            msg.append(f"no valid vault: stopped by {cap_words[run.cap]} before a verdict "
+                       f"({out['status']})")
+        else:
+            msg.append(f"no valid vault: Ipopt did not converge ({out['status']}) and the "
+                       "feasibility phase found no vault either")
+        msg.append("the solver's last iterate (not a solution of the model's equations "
+                   "either) misses")
         msg += viol
+        if verdict and verdict["meshes"]:
+            msg.append(_mesh_words(verdict))
     if converged and not verified:
         why = (f"its height differs from the collocation solution's by {abs(ph - rh) * 100:.1f} cm"
                f" (> {o.verify_tolerance * 100:.1f} cm)" if not abs(ph - rh) <= o.verify_tolerance
@@ -334,22 +611,29 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True) -> Optim
                    + ("; refining stopped, as the heights agree and a finer mesh did not "
                       "change the re-simulated outcome: the motion is very sensitive to small "
                       "differences" if stalled else ""))
+    msg += notes
     if sim.outcome != "valid":
-        msg.append(f"re-simulated vault: {sim.outcome} ({sim.reason})")
-    diagnosis = (_diagnose(problem, cols, prof0, T0, progress)
-                 if not converged and diagnose and how == "infeasible" else None)
-    if diagnosis:
-        msg.append(diagnosis)
-    stats = dict(iterations=sum(h["iterations"] for h in history), status=out["status"],
-                 wall_time_s=time.perf_counter() - t_start,
+        msg.append(f"re-simulated vault: {sim.outcome}, {OUTCOMES.get(sim.outcome, '')} "
+                   f"({sim.reason})")
+    if verdict and verdict.get("least_work") and how == "infeasible":
+        msg.append(verdict["least_work"]["text"])
+    history_iters = sum(s["iterations"] for s in run.solves)
+    stats = dict(iterations=history_iters, status=out["status"],
+                 wall_time_s=time.perf_counter() - run.t0,
                  constraint_violation=out["constraint_violation"], mesh_intervals=tr.N,
-                 degree=tr.d, scheme=problem.optimisation.scheme,
+                 degree=tr.d, scheme=o.scheme,
                  n_variables=out["n_variables"], n_constraints=out["n_constraints"],
-                 verified=bool(verified), solved=how, history=history)
+                 verified=bool(verified), solved=how, history=history,
+                 time_limit_s=run.time_limit, max_iter=run.max_iter, cap=run.cap,
+                 solves=run.solves)
+    if verdict is not None:
+        stats["verdict"] = {k: v for k, v in verdict.items()}
     return OptimiseResult(converged=converged, status=out["status"], message="; ".join(msg),
                           profile=prof, pole=pole, x0=x0, T=T, peak_height_m=ph, peak_x_m=px,
                           sim=sim, stats=stats, violations=viol,
-                          nlp=dict(Wpos=np.asarray(tr.report_f(out["w"])[2]).ravel().tolist()))
+                          nlp=dict(Wpos=np.asarray(_call(tr.report_f, out["w"])[2])
+                                   .ravel().tolist()),
+                          solver_log="".join(run.stderr))
 
 
 def _solution_columns(tr: Transcription, sol: dict) -> dict:

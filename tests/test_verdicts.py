@@ -1,0 +1,147 @@
+"""Verdicts you can trust and a tool that is safe to use: a finer mesh before any "infeasible",
+the least-work diagnosis, the caps (time, iterations) reported like a verdict, no headline
+height of an invalid vault, no raw solver lines, Ctrl-C stops at once with nothing written, one
+BLAS/OpenMP thread by default."""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from vaultopt.problem import load_problem, problem_from_dict
+from vaultopt.solve.optimise import optimise
+
+ROOT = Path(__file__).resolve().parents[1]
+REF = ROOT / "problems" / "reijne2016.toml"
+THREADS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def reference(**sections):
+    d = load_problem(REF).to_dict()
+    for sec, kv in sections.items():
+        d.setdefault(sec, {}).update(kv)
+    return problem_from_dict(d, path=str(REF))
+
+
+def problem_file(tmp_path, name, **optimisation):
+    """The reference problem with changed [optimisation] settings / pole, as a TOML file."""
+    text = REF.read_text()
+    if "stiffness" in optimisation:
+        text = text.replace("stiffness = 2522.0", f"stiffness = {optimisation.pop('stiffness')}")
+    if optimisation:
+        text += "\n[optimisation]\n" + "".join(f"{k} = {v}\n" for k, v in optimisation.items())
+    p = tmp_path / f"{name}.toml"
+    p.write_text(text)
+    return p
+
+
+def test_a_finer_mesh_before_an_infeasible_verdict():
+    """A target height that 4 intervals cannot reach (6.577 m at most) but 8 can (6.607 m): the
+    first solve and the feasibility phase fail on 4 intervals; the verdict solves the elastic
+    problem again on 8, warm started, meets every limit there and solves the problem."""
+    p = reference(optimisation={"mesh_intervals": 4, "objective": "min_work",
+                                "target_height": 6.59, "verdict_max_mesh": 8})
+    r = optimise(p)
+    v = r.stats["verdict"]
+    assert v["meshes"] == [4, 8], v
+    assert v["least_violation"][0] > 1e-3 and v["least_violation"][1] < 1e-5
+    assert r.converged and r.stats["solved"] == "recovered", r.message
+    assert r.stats["mesh_intervals"] >= 8
+    assert r.sim.outcome == "valid" and r.resimulated_peak_height_m >= 6.59 - 0.005
+
+
+def test_least_work_diagnosis_gives_the_threshold():
+    """The reference athlete with 12 % work allowed: the least-work solve (work limit removed,
+    every other limit kept) gives the work a valid vault needs, in words; an independent check:
+    with a limit just above that threshold the problem converges."""
+    p = reference(optimisation={"mesh_intervals": 6, "verdict_max_mesh": 6},
+                  limits={"work_fraction_max": 0.12})
+    r = optimise(p)
+    assert not r.converged and r.stats["solved"] == "infeasible", r.message
+    lw = r.stats["verdict"]["least_work"]
+    assert 0.125 < lw["fraction"] < 0.2, lw
+    assert "a valid vault needs at least" in r.message and "the limit is 12 %" in r.message
+    assert "not proven infeasible" in r.message      # the mesh cap stopped a shrinking search
+    above = reference(optimisation={"mesh_intervals": 6, "max_refinements": 0},
+                      limits={"work_fraction_max": lw["fraction"] + 0.005})
+    ok = optimise(above)
+    assert ok.converged, ok.message
+
+
+def test_too_stiff_pole_stops_at_the_time_limit_without_raw_lines(tmp_path):
+    """B = 9000 N m^2 is hopeless (the pole straightens 0.28 s after take-off). With
+    --time-limit 8 the command ends soon after, prints NO VALID VAULT and the closest vault's
+    numbers labelled as such, no headline height, no SUNDIALS or Ipopt lines; the files say
+    converged false and which cap stopped it."""
+    prob = problem_file(tmp_path, "stiff", stiffness=9000.0)
+    out = tmp_path / "out"
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-m", "vaultopt", "optimise", str(prob), "--out",
+                        str(out), "--quiet", "--time-limit", "8"], capture_output=True,
+                       text=True, cwd=ROOT)
+    wall = time.perf_counter() - t0
+    assert r.returncode == 1, r.stderr
+    assert wall < 45, wall
+    assert "NO VALID VAULT" in r.stdout and "closest vault found (not valid" in r.stdout
+    assert "optimal peak" not in r.stdout and "converged (" not in r.stdout
+    for raw in ("At t =", "IDAS", "mxstep", "corrector", "EXIT:", "Ipopt version", "******"):
+        assert raw not in r.stdout + r.stderr, raw
+    assert r.stderr == ""
+    sol = json.loads((out / "solution.json").read_text())
+    assert sol["converged"] is False and sol["solver"]["cap"] == "time"
+    assert "no valid vault" in sol["message"]
+
+
+def test_sigint_stops_at_once_and_writes_nothing(tmp_path):
+    """Ctrl-C during the NLP build and during Ipopt: exit status 130 within ~2 s, the earlier
+    result directory left byte-identical, no temporary directory left beside it."""
+    prob = problem_file(tmp_path, "mesh24", mesh_intervals=24)
+    out = tmp_path / "earlier"
+    subprocess.run([sys.executable, "-m", "vaultopt", "simulate", str(REF), "--out", str(out)],
+                   check=True, capture_output=True, cwd=ROOT)
+
+    def snapshot():
+        return {p.relative_to(tmp_path).as_posix(): p.read_bytes() if p.is_file() else None
+                for p in sorted(tmp_path.rglob("*"))}
+
+    before = snapshot()
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    for moment in ("initial guess", "  iteration"):
+        proc = subprocess.Popen([sys.executable, "-m", "vaultopt", "optimise", str(prob),
+                                 "--out", str(out), "--force"], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, cwd=ROOT, env=env)
+        seen = []
+        for line in proc.stdout:
+            seen.append(line)
+            if line.startswith(moment):
+                break
+        else:
+            pytest.fail(f"no line starting {moment!r}: {seen} {proc.stderr.read()}")
+        t0 = time.perf_counter()
+        proc.send_signal(signal.SIGINT)
+        try:
+            rest, err = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            pytest.fail(f"still running 10 s after SIGINT ({moment})")
+        dt = time.perf_counter() - t0
+        assert proc.returncode == 130, (moment, proc.returncode, err)
+        assert dt < 2.5, (moment, dt)
+        assert "wrote" not in rest and "Traceback" not in err, err
+        assert snapshot() == before, moment
+
+
+def test_one_thread_by_default_and_the_users_choice_kept():
+    """vaultopt sets OMP/OpenBLAS/MKL threads to 1 before numpy and CasADi load, unless set."""
+    code = ("import os, vaultopt, numpy, casadi; "
+            f"print(' '.join(os.environ[k] for k in {THREADS!r}))")
+    env = {k: v for k, v in os.environ.items() if k not in THREADS}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert r.stdout.split() == ["1", "1", "1"], r.stderr
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                       env=dict(env, OMP_NUM_THREADS="2"))
+    assert r.stdout.split() == ["2", "1", "1"], r.stderr
