@@ -1,4 +1,5 @@
-"""The optimise workflow: guess, solve by direct collocation, verify by re-simulation, refine.
+"""The optimise workflow: guess, solve by direct collocation, verify by re-simulation, refine;
+and, when no solution is found, a verdict you can trust.
 
 1. Initial guess: forward simulation of the problem's hand-tuned profile (IDAS), its states,
    pole unknowns and powers interpolated onto the collocation points (or ``--init DIR``: a
@@ -9,6 +10,15 @@
    release ratio); compare the peak heights.
 4. If they differ by more than ``verify_tolerance``, split the half of the mesh intervals where
    the state error grows most and solve again, warm started, up to ``max_refinements`` times.
+5. If the first solve fails: the verdict (``_verdict``): the feasibility phase (least violation
+   of the limits), on finer meshes while the least violation shrinks, then the least-work
+   diagnosis (``_least_work``) on the finest mesh tried.
+
+Caps (``_Run``): ``optimisation.max_iter`` Ipopt iterations per solve and
+``optimisation.time_limit`` for the whole run (Ipopt's max_wall_time per solve, and a deadline
+checked between solves); a cap that stops the run is reported like a verdict. Every CasADi and
+IDAS call is followed by ``vaultopt._interrupt.check()``, and what they write on the C-level
+stderr is kept in ``OptimiseResult.solver_log``, never shown. docs/optimisation.md.
 """
 from __future__ import annotations
 
@@ -137,8 +147,7 @@ SHRINK = 0.7
 FIRST_SOLVE_SHARE = 0.5
 #: Ipopt statuses that mean a cap stopped the solve (not an answer about the problem)
 CAP_STATUSES = {"Maximum_Iterations_Exceeded": "iterations",
-                "Maximum_WallTime_Exceeded": "time", "Maximum_CpuTime_Exceeded": "time",
-                "User_Requested_Stop": "time"}
+                "Maximum_WallTime_Exceeded": "time", "Maximum_CpuTime_Exceeded": "time"}
 
 
 def _call(f, *a, **k):
