@@ -145,3 +145,47 @@ def test_one_thread_by_default_and_the_users_choice_kept():
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        env=dict(env, OMP_NUM_THREADS="2"))
     assert r.stdout.split() == ["2", "1", "1"], r.stderr
+
+
+def _robustness():
+    """bench/robustness.py as a module (its SUITE and run_one)."""
+    if str(ROOT / "bench") not in sys.path:
+        sys.path.insert(0, str(ROOT / "bench"))
+    import robustness
+    return robustness
+
+
+def _suite_case(name):
+    R = _robustness()
+    base = load_problem(REF).to_dict()
+    changes = {n: ch for n, _, ch in R.SUITE}[name]
+    return R.run_one(name, changes, base, print)
+
+
+@pytest.mark.parametrize("name", ["reference", "heavy_slow_flat", "light"])
+def test_robustness_subset_solves(name):
+    """A fast subset of bench/robustness.py: these converge, verify and are valid."""
+    r = _suite_case(name)
+    assert r["verdict"] == "solved" and r["verified"] and r["outcome"] == "valid", r["message"]
+
+
+@pytest.mark.slow
+def test_robustness_stiff_pole_is_infeasible_in_words():
+    """The pole 20 % stiffer: the least violation stops shrinking (12 -> 24 intervals), a
+    conclusive verdict, the closest vault thrown back (~20-40 s)."""
+    r = _suite_case("stiffness+20")
+    assert r["verdict"] == "infeasible", r["message"]
+    assert r["verdict_meshes"] == "12 24"
+    assert "no vault meets every limit" in r["message"] and "threw the athlete back" in r["message"]
+
+
+@pytest.mark.slow
+def test_robustness_light_slow_athlete_is_not_declared_infeasible():
+    """The light, slow athlete of issue 10: with every limit held at t = 0 no mesh up to 48
+    intervals solves it, but the least violation still shrinks (0.068 -> 0.035 -> 0.012): the
+    verdict says "not proven infeasible", never "no vault meets every limit" (~60 s)."""
+    r = _suite_case("light_slow")
+    assert r["verdict"] == "undecided", r["message"]
+    assert "not proven infeasible" in r["message"]
+    lv = [float(x) for x in r["least_violation"].split()]
+    assert all(b < a for a, b in zip(lv, lv[1:])), lv
