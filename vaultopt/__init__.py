@@ -20,6 +20,8 @@ The Python API (``docs/api.md``; ``dir(vaultopt)`` lists it)::
 """
 from __future__ import annotations
 
+import vaultopt._runtime  # noqa: F401  (first: one BLAS/OpenMP thread before numpy, casadi load)
+
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
