@@ -44,6 +44,18 @@ from vaultopt.model.vault import VaultModel
 from vaultopt.problem.tables import limit_words
 from vaultopt.problem.types import Limits, Optimisation
 BAR_MARGIN = 0.01  #: m, the optimum's peak is kept this far inside the bar zone
+#: How far inside its bound the NLP keeps a limit, so that the re-simulated vault -- which leaves
+#: the collocation polynomial between its points -- keeps the limit at every instant
+#: (solve/limits_check.py). Without margins the re-simulated reference optima (pole fixed and
+#: free, mesh 12) exceeded the torque-velocity limit by up to 4.2 N m (0.85 % of M0), the
+#: angular velocities by 0.021 rad/s, the release angles by 1.9e-4 rad and the work limit by
+#: 0.035 % of the take-off energy.
+LIMIT_MARGINS = {
+    "torque_velocity": 0.015,   # - (fraction of the joint's M_max)
+    "omega": 0.005,             # - (fraction of omega_max)
+    "release_angle": 0.002,     # rad
+    "work": 0.005,              # - (fraction of work_fraction_max)
+}
 MU_STRATEGY = "adaptive"  #: Ipopt barrier update (measured: 180 iterations against 224 monotone)
 
 
@@ -381,7 +393,7 @@ class Transcription:
                         f"{names[jj]} angle")
         self._limit("beta", "beta_min", row["beta"] - row["beta"][0], lim.beta_min,
                     lim.beta_max, 1.0, tall)
-        om = lim.omega_max
+        om = lim.omega_max * (1.0 - LIMIT_MARGINS["omega"])
         for jj in range(nq - 2):
             self._limit(f"omega{jj}", "omega_max", XA[nq + 2 + jj, :], -om, om, 10.0, tall,
                         "arm rotation rate" if jj == 0 else f"{names[jj]} angular velocity")
@@ -404,10 +416,11 @@ class Transcription:
         for jj in range(nu):
             M0, w0 = lim.M_max[jj], lim.M_omega0[jj]
             Mj, wj = UA[jj, :], speeds_all[jj]
-            self._con(f"hill_pos{jj + 1}", Mj - M0 * (1 - wj / w0), None, 0.0, 100.0, "N m",
-                      tall, f"{names[jj]} {hill}")
-            self._con(f"hill_neg{jj + 1}", -Mj - M0 * (1 + wj / w0), None, 0.0, 100.0, "N m",
-                      tall, f"{names[jj]} {hill}")
+            gap = LIMIT_MARGINS["torque_velocity"] * M0
+            self._con(f"hill_pos{jj + 1}", Mj - M0 * (1 - wj / w0) + gap, None, 0.0, 100.0,
+                      "N m", tall, f"{names[jj]} {hill}")
+            self._con(f"hill_neg{jj + 1}", -Mj - M0 * (1 + wj / w0) + gap, None, 0.0, 100.0,
+                      "N m", tall, f"{names[jj]} {hill}")
         # torque rate (activation dynamics): |dM/dt| <= dM_max on every interval
         dfrac = 1.0 / v["H"].T
         rate, unit = limit_words("dM{k}_max")
@@ -434,7 +447,8 @@ class Transcription:
         self.E0 = E0
         if self.spec.least_work:
             return   # the diagnosis asks how much work a vault needs: the limit is left out
-        self._con("work", self.Wpos_total - lim.work_fraction_max * E0, None, 0.0, 100.0, "J",
+        frac = lim.work_fraction_max * (1.0 - LIMIT_MARGINS["work"])
+        self._con("work", self.Wpos_total - frac * E0, None, 0.0, 100.0, "J",
                   1.0, f"total positive joint work beyond {lim.work_fraction_max:.0%} of the "
                   "take-off energy")
 
@@ -445,12 +459,13 @@ class Transcription:
         pe, xT = pts["end"], v["Xm"][self.N, :].T
         self._con("release_chord", pe["chord"] / v["L"], spec.release_chord_ratio,
                   spec.release_chord_ratio, 1.0, "L", 1.0, "chord ratio at release")
+        da = LIMIT_MARGINS["release_angle"]
         self._limit("release_pole", "release_pole_angle_max", pe["pole_angle"] - math.pi / 2,
-                    -lim.release_pole_angle_max, lim.release_pole_angle_max, 1.0, 1.0)
-        self._limit("release_phi", "release_phi_max", xT[2], -lim.release_phi_max,
-                    lim.release_phi_max, 1.0, 1.0)
-        self._limit("release_body", "release_body_min", pe["body_angle"], lim.release_body_min,
-                    math.pi + 0.6, 1.0, 1.0)
+                    -lim.release_pole_angle_max + da, lim.release_pole_angle_max - da, 1.0, 1.0)
+        self._limit("release_phi", "release_phi_max", xT[2], -lim.release_phi_max + da,
+                    lim.release_phi_max - da, 1.0, 1.0)
+        self._limit("release_body", "release_body_min", pe["body_angle"],
+                    lim.release_body_min + da, math.pi + 0.6 - da, 1.0, 1.0)
         self._con("release_vx", pe["com_vx"], None, 0.0, 1.0, "m/s", 1.0,
                   "CoM horizontal velocity at release (towards the mat)")
         self._con("release_vy", pe["com_vy"], 0.0, None, 1.0, "m/s", 1.0,

@@ -40,6 +40,7 @@ from vaultopt.model.vault import POLE_NAMES
 from vaultopt.problem.types import Problem
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.collocation import ELASTIC_WEIGHTS, Spec, Transcription
+from vaultopt.solve.limits_check import check_limits
 from vaultopt.solve.simulate import OUTCOMES, SimResult
 
 log = logging.getLogger(__name__)
@@ -438,6 +439,11 @@ def _verified(diff, sim: SimResult, success: bool, tol: float) -> bool:
     return sim.outcome == "valid" if success else sim.outcome != "no_release"
 
 
+def _broken_limits(problem: Problem, attempt: _Attempt) -> list:
+    """The limits the re-simulated vault of an attempt breaks at any instant (limits_check)."""
+    return check_limits(problem, attempt.sim, torques=attempt.prof)
+
+
 def _check_release_chord(sim: SimResult, ratio: float, tol: float = 1e-3) -> None:
     """Releasing at T does not check that the pole is straight there: a failed solve can stop
     short of it. Such a vault is not a valid release; say so in its outcome."""
@@ -553,7 +559,8 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
                  f"{rh:.4f} m (difference {diff * 100:.2f} cm)")
         if not out["success"]:
             break
-        if _verified(diff, last.sim, True, o.verify_tolerance):
+        if (_verified(diff, last.sim, True, o.verify_tolerance)
+                and not _broken_limits(problem, last)):
             break
         if (len(history) >= 2 and diff <= o.verify_tolerance
                 and history[-2]["difference_m"] <= o.verify_tolerance):
@@ -578,6 +585,11 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
     rh = sim.summary["peak_height_m"]
     verified = _verified(abs(ph - rh), sim, out["success"], o.verify_tolerance)
     converged = bool(out["success"])
+    # every limit at every instant of the re-simulated vault (limits_check.py): a converged
+    # solution that breaks one between its collocation points is not verified
+    broken = _broken_limits(problem, last) if converged else []
+    if broken:
+        verified = False
     viol = [] if converged else _call(tr.violations, out["w"])
     cap_words = {"time": f"the time limit of {run.time_limit:g} s",
                  "iterations": f"the iteration limit of {run.max_iter} per solve"}
@@ -609,7 +621,10 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
         msg += viol
         if verdict and verdict["meshes"]:
             msg.append(_mesh_words(verdict))
-    if converged and not verified:
+    if broken:
+        msg.append(f"the re-simulated vault breaks limits between the collocation points, after "
+                   f"{len(history) - 1} refinements: " + "; ".join(v.words for v in broken))
+    elif converged and not verified:
         why = (f"its height differs from the collocation solution's by {abs(ph - rh) * 100:.1f} cm"
                f" (> {o.verify_tolerance * 100:.1f} cm)" if not abs(ph - rh) <= o.verify_tolerance
                else f"the re-simulated vault is {sim.outcome}, the collocation's valid")
@@ -631,6 +646,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
                  degree=tr.d, scheme=o.scheme,
                  n_variables=out["n_variables"], n_constraints=out["n_constraints"],
                  verified=bool(verified), solved=how, history=history,
+                 limits_broken=[v.words for v in broken],
                  time_limit_s=run.time_limit, max_iter=run.max_iter, cap=run.cap,
                  solves=run.solves)
     if verdict is not None:
