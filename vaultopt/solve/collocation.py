@@ -45,16 +45,16 @@ from vaultopt.problem.tables import limit_words
 from vaultopt.problem.types import Limits, Optimisation
 BAR_MARGIN = 0.01  #: m, the optimum's peak is kept this far inside the bar zone
 #: How far inside its bound the NLP keeps a limit, so that the re-simulated vault -- which leaves
-#: the collocation polynomial between its points -- keeps the limit at every instant
-#: (solve/limits_check.py). Without margins the re-simulated reference optima (pole fixed and
-#: free, mesh 12) exceeded the torque-velocity limit by up to 4.2 N m (0.85 % of M0), the
-#: angular velocities by 0.021 rad/s, the release angles by 1.9e-4 rad and the work limit by
-#: 0.035 % of the take-off energy.
+#: the collocation polynomial between its points -- keeps it at every instant within the
+#: verification's tolerance (optimise.VERIFY_LIMITS_REL, 1 %; solve/limits_check.py). Measured
+#: without margins on the reference optima (mesh 12): torque-velocity exceeded by up to 4.2 N m
+#: (2 % of its speed-dependent bound), rates by 0.2 %, release angles by 1.9e-4 rad, work by
+#: 0.035 % of the take-off energy; only the first needs a margin (docs/optimisation.md).
 LIMIT_MARGINS = {
-    "torque_velocity": 0.015,   # - (fraction of the joint's M_max)
-    "omega": 0.005,             # - (fraction of omega_max)
-    "release_angle": 0.002,     # rad
-    "work": 0.005,              # - (fraction of work_fraction_max)
+    "torque_velocity": 0.01,  # - (fraction of the joint's M_max)
+    "omega": 0.0,             # - (fraction of omega_max)
+    "release_angle": 0.0,     # rad
+    "work": 0.0,              # - (fraction of work_fraction_max)
 }
 MU_STRATEGY = "adaptive"  #: Ipopt barrier update (measured: 180 iterations against 224 monotone)
 

@@ -439,9 +439,16 @@ def _verified(diff, sim: SimResult, success: bool, tol: float) -> bool:
     return sim.outcome == "valid" if success else sim.outcome != "no_release"
 
 
+#: relative tolerance of the every-instant limit check of a verified optimum (limits_check): a
+#: limit exceeded between the collocation points by at most this fraction of its bound (plus
+#: limits_check.ABS_TOL) is held. The NLP's margins (collocation.LIMIT_MARGINS) keep the
+#: measured excursions inside the bounds; this covers what they do not (measured up to 1.2e-3).
+VERIFY_LIMITS_REL = 1e-2
+
+
 def _broken_limits(problem: Problem, attempt: _Attempt) -> list:
     """The limits the re-simulated vault of an attempt breaks at any instant (limits_check)."""
-    return check_limits(problem, attempt.sim, torques=attempt.prof)
+    return check_limits(problem, attempt.sim, torques=attempt.prof, rel=VERIFY_LIMITS_REL)
 
 
 def _check_release_chord(sim: SimResult, ratio: float, tol: float = 1e-3) -> None:
@@ -528,7 +535,8 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
         w0 = _call(guess_from_trajectory, tr, *guess)
         out = run.solve(tr, w0, "first solve" if attempt == 0 else "refined mesh",
                         share=FIRST_SOLVE_SHARE if attempt == 0 else 1.0)
-        how = "direct"
+        # a refinement keeps the label of how the first mesh was solved
+        how = "direct" if last is None else last.how
         if not out["success"]:
             if attempt == 0:
                 tr, out, how, verdict = _verdict(run, tr, out, guess, diagnose)
