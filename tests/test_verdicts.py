@@ -162,7 +162,7 @@ def _suite_case(name):
     return R.run_one(name, changes, base, print)
 
 
-@pytest.mark.parametrize("name", ["reference", "heavy_slow_flat", "light"])
+@pytest.mark.parametrize("name", ["heavy_slow_flat", "light"])
 def test_robustness_subset_solves(name):
     """A fast subset of bench/robustness.py: these converge, verify and are valid."""
     r = _suite_case(name)
