@@ -291,7 +291,7 @@ def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool):
     while True:
         if oe is None or not oe["success"]:
             info["stopped"] = ("time limit" if oe is None or CAP_STATUSES.get(oe["status"])
-                               == "time" else f"feasibility phase failed ({oe['status']})")
+                               == "time" else f"failure of the feasibility phase ({oe['status']})")
             if not info["meshes"]:
                 return tr, first, "failed", info
             break
@@ -589,10 +589,11 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
             msg.append(f"no valid vault: no vault meets every limit ({_mesh_words(verdict)}: "
                        "no longer shrinking with a finer mesh)")
         else:
-            why = (cap_words["time"] if verdict["stopped"] == "time limit"
+            stop = verdict["stopped"]
+            why = (cap_words["time"] if stop == "time limit"
                    else f"the finest mesh allowed (optimisation.verdict_max_mesh = "
-                        f"{o.verdict_max_mesh})" if verdict["stopped"].startswith("mesh cap")
-                   else verdict["stopped"])
+                        f"{o.verdict_max_mesh})" if stop.startswith("mesh cap")
+                   else f"the {stop} on the next finer mesh")
             msg.append(f"no valid vault found, not proven infeasible: {_mesh_words(verdict)}, "
                        f"still shrinking when the search was stopped by {why}; a finer mesh "
                        "may find a valid vault")
