@@ -1,0 +1,763 @@
+"""Parameter sweeps: what one problem parameter is worth, with the technique re-optimised or kept.
+
+Thesis 6.4 and 9: with the technique fixed, a stiffer pole or a slower run-up throws the
+athlete back, so the model alone cannot say what a parameter is worth; with the torques
+optimised again for every value it can. A sweep varies numeric keys of the problem file
+(dotted form, ``vaultopt.problem.keys``) over a grid and, at every point,
+
+* ``reoptimised``: :func:`vaultopt.solve.optimise.optimise` of the point's problem, warm
+  started from a solved neighbour's optimum;
+* ``kept``: the problem's own torques re-simulated (:func:`vaultopt.solve.workflows.
+  simulate_problem`), as in thesis figs 6.8/6.9.
+
+The walk. The seed is the grid point nearest to the problem's own values; it starts from the
+problem's own guess (the hand-tuned profile simulated). Every other point is at index (Manhattan)
+distance k >= 1 from the seed and has one or more *parents*, its grid neighbours at distance
+k - 1; it is submitted once its parents are finished, with their optima as starts (converged
+parents first, in axis order), then the problem's own guess. A point that fails from one start
+is tried from the next before it is reported as infeasible. The starts of a point depend only
+on the grid, never on which worker finished first, so a sweep gives the same table on one worker
+or many, and when resumed.
+
+The engines (no scheduler of our own): ``workers`` local processes through
+:class:`concurrent.futures.ProcessPoolExecutor` (forkserver, else spawn; one BLAS/OpenMP thread
+each), ``scheduler=ADDRESS`` a Dask distributed cluster (``dask.distributed.Client``), or
+``workers=0`` in this process (for debugging). CasADi objects are not picklable: a task carries
+the point's problem as a dict and its starts as arrays; the worker builds everything.
+
+:func:`solve_point` solves one point; it is the seam where a later version can keep one built
+transcription per worker and pass the point's parameters into it instead of rebuilding the NLP
+(today every point builds its own, ~1.3-1.8 s of the ~2 s a warm point takes).
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+from concurrent.futures.process import BrokenProcessPool
+import contextlib
+import logging
+import math
+import multiprocessing
+import os
+import signal
+import time
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from vaultopt.model.constants import G, GROUND_Y
+from vaultopt.problem.keys import get_key, set_keys
+from vaultopt.problem.parse import problem_from_dict
+from vaultopt.problem.types import Problem
+from vaultopt.problem.validate import ProblemError
+from vaultopt.solve import workflows as wf
+from vaultopt.solve.optimise import OptimiseResult, optimise
+from vaultopt.solve.simulate import SimResult
+
+log = logging.getLogger(__name__)
+
+#: --technique choices and the techniques (row values) they run
+TECHNIQUE_CHOICES = {"reoptimise": ("reoptimised",), "kept": ("kept",),
+                     "both": ("reoptimised", "kept")}
+TECHNIQUES = ("reoptimised", "kept")
+#: the columns of a row after the varied keys (sweep.csv)
+COLUMNS = ("technique", "converged", "verified", "outcome", "peak_height_m", "peak_x_m",
+           "release_time_s", "work_fraction", "min_chord_ratio", "max_bending_moment_Nm",
+           "status", "missed", "wall_s", "result_dir", "start", "attempts", "iterations")
+#: the start label of the problem's own initial guess
+OWN_GUESS = "problem's guess"
+#: environment of local worker processes: one thread each (the cores are the workers)
+WORKER_ENV = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
+
+#: an outcome of a vault in the words of a sweep row
+OUTCOME_WORDS = {
+    "thrown_back": "throws the athlete back",
+    "pole_past_vertical": "the pole passes vertical before it straightens",
+    "below_ground": "the athlete goes below ground",
+    "no_pole_solution": "the pole would pull on the box",
+    "no_release": "the pole does not straighten",
+    "integration_failure": "the integrator fails",
+    "error": "the computation failed",
+}
+
+
+class SweepError(ValueError):
+    """A sweep that cannot be set up (a bad --vary, an unknown technique); one line."""
+
+
+# ============================================================================ the grid
+@dataclass(frozen=True)
+class Axis:
+    """One varied key and its values (SI units, radians)."""
+
+    key: str
+    values: tuple
+
+    def __post_init__(self):
+        object.__setattr__(self, "values", tuple(float(v) for v in self.values))
+
+
+def parse_range(text: str, key: str = "") -> tuple:
+    """The values of ``START:STOP:N`` (N equally spaced values, ends included) or of a
+    comma-separated list ``v1,v2,...``."""
+    where = f"{key}=" if key else ""
+    try:
+        if ":" in text:
+            parts = text.split(":")
+            if len(parts) != 3:
+                raise ValueError
+            a, b, n = float(parts[0]), float(parts[1]), parts[2].strip()
+            if not n.isdigit():
+                raise SweepError(f"{where}{text}: N must be a whole number >= 1 (got {n!r})")
+            n = int(n)
+            if n < 1:
+                raise SweepError(f"{where}{text}: N must be >= 1 (got {n})")
+            if n == 1 and a != b:
+                raise SweepError(f"{where}{text}: one value (N = 1) needs START = STOP")
+            vals = tuple(np.linspace(a, b, n).tolist())
+        else:
+            vals = tuple(float(v) for v in text.split(","))
+    except ValueError as exc:
+        if isinstance(exc, SweepError):
+            raise
+        raise SweepError(f"{where}{text}: expected START:STOP:N (e.g. 2400:2650:3) or a list "
+                         "v1,v2,... of numbers") from None
+    if not all(math.isfinite(v) for v in vals):
+        raise SweepError(f"{where}{text}: the values must be finite numbers")
+    if len(set(vals)) != len(vals):
+        raise SweepError(f"{where}{text}: the values must be distinct")
+    return vals
+
+
+def parse_vary(spec: str) -> Axis:
+    """``KEY=START:STOP:N`` (or ``KEY=v1,v2,...``) as an :class:`Axis`."""
+    key, sep, rng = spec.partition("=")
+    key = key.strip()
+    if not sep or not key or not rng.strip():
+        raise SweepError(f"{spec!r}: expected KEY=START:STOP:N (e.g. pole.stiffness=2400:2650:3)")
+    return Axis(key, parse_range(rng.strip(), key))
+
+
+def as_axes(vary) -> tuple:
+    """Axes from ``{key: values}``: a sequence of numbers or a ``"START:STOP:N"`` string;
+    or a sequence of ``"KEY=START:STOP:N"`` strings / :class:`Axis`."""
+    if isinstance(vary, Mapping):
+        out = [Axis(k, parse_range(v, k) if isinstance(v, str) else v)
+               for k, v in vary.items()]
+    else:
+        out = [a if isinstance(a, Axis) else parse_vary(a) for a in vary]
+    if not out:
+        raise SweepError("nothing to vary: give at least one KEY=START:STOP:N")
+    keys = [a.key for a in out]
+    dup = sorted({k for k in keys if keys.count(k) > 1})
+    if dup:
+        raise SweepError(f"{', '.join(dup)}: varied more than once")
+    for a in out:
+        if not a.values:
+            raise SweepError(f"{a.key}: no values")
+    return tuple(out)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """The points of a sweep: index tuples over the axes, in C order."""
+
+    axes: tuple
+
+    @property
+    def keys(self) -> tuple:
+        return tuple(a.key for a in self.axes)
+
+    @property
+    def shape(self) -> tuple:
+        return tuple(len(a.values) for a in self.axes)
+
+    @property
+    def points(self) -> list:
+        return [tuple(int(i) for i in ix) for ix in np.ndindex(*self.shape)]
+
+    def values(self, idx) -> dict:
+        return {a.key: a.values[i] for a, i in zip(self.axes, idx)}
+
+    def label(self, idx) -> str:
+        return ", ".join(f"{k}={v:g}" for k, v in self.values(idx).items())
+
+    def dirname(self, idx) -> str:
+        """The name of a point's result directory: its indices, e.g. ``03_05``."""
+        return "_".join(f"{i:0{len(str(n - 1))}d}" for i, n in zip(idx, self.shape))
+
+    def neighbours(self, idx) -> list:
+        out = []
+        for ax, n in enumerate(self.shape):
+            for step in (-1, 1):
+                j = idx[ax] + step
+                if 0 <= j < n:
+                    out.append(idx[:ax] + (j,) + idx[ax + 1:])
+        return out
+
+    def seed(self, base: Problem) -> tuple:
+        """The point nearest to the problem's own values (each axis scaled by its span; the
+        middle of an axis whose key the problem does not set)."""
+        idx = []
+        for a in self.axes:
+            v0 = get_key(base, a.key)
+            vals = np.asarray(a.values)
+            if v0 is None:
+                idx.append((len(vals) - 1) // 2)
+            else:
+                idx.append(int(np.argmin(np.abs(vals - float(v0)))))
+        return tuple(idx)
+
+    def parents(self, idx, seed) -> list:
+        """The neighbours one step nearer to the seed (empty for the seed)."""
+        d = _dist(idx, seed)
+        return [n for n in self.neighbours(idx) if _dist(n, seed) == d - 1]
+
+
+def _dist(a, b) -> int:
+    return sum(abs(i - j) for i, j in zip(a, b))
+
+
+def point_problems(base: Problem, grid: Grid) -> dict:
+    """The problem of every point (validated up front: a value the problem format rejects is a
+    ProblemError naming the key before anything runs)."""
+    return {idx: set_keys(base, grid.values(idx)) for idx in grid.points}
+
+
+# ============================================================================ one point
+@dataclass
+class PointResult:
+    """What one point gave: the optimisation or simulation, how it was started, its time."""
+
+    technique: str
+    idx: tuple
+    result: OptimiseResult | SimResult | None
+    wall_s: float
+    start: str = ""
+    attempts: list = field(default_factory=list)
+    error: str | None = None
+
+
+def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS, None),),
+                idx: tuple = ()) -> PointResult:
+    """Solve one point of a sweep.
+
+    Parameters
+    ----------
+    problem : Problem
+        The point's problem.
+    technique : {"reoptimised", "kept"}
+        Optimise the torques again, or simulate the problem's own torques.
+    starts : sequence of (label, init)
+        For "reoptimised": the starts to try in turn until one converges; ``init`` is None (the
+        problem's own guess) or (trajectory columns, TorqueProfile, release time s) of a
+        neighbour's optimum, as :func:`vaultopt.results.writing.init_from_result` gives. The
+        work-limit diagnosis of :func:`~vaultopt.solve.optimise.optimise` runs on the last
+        start only.
+    idx : tuple
+        The point's grid indices (carried into the result).
+
+    Returns
+    -------
+    PointResult
+        The converged attempt, or if none converged the most telling failure (a
+        least-violation vault before a failed solve, then the smallest constraint violation).
+
+    Notes
+    -----
+    The seam for a faster sweep: every call builds the collocation NLP anew (~1.3-1.8 s of the
+    ~2 s of a warm-started reference point). A version that keeps one built transcription per
+    worker and passes the point's parameters into it changes this function only.
+    """
+    t0 = time.perf_counter()
+    if technique == "kept":
+        sim = wf.simulate_problem(problem)
+        return PointResult(technique, tuple(idx), sim, time.perf_counter() - t0,
+                           start="problem's torques", attempts=[])
+    if technique != "reoptimised":
+        raise SweepError(f"unknown technique {technique!r}")
+    starts = list(starts) or [(OWN_GUESS, None)]
+    tried = []
+    best = None
+    for k, (label, init) in enumerate(starts):
+        ta = time.perf_counter()
+        res = optimise(problem, init=init, diagnose=(k == len(starts) - 1))
+        tried.append(dict(start=label, converged=bool(res.converged), status=res.status,
+                          iterations=int(res.stats.get("iterations", 0)),
+                          wall_s=time.perf_counter() - ta))
+        if res.converged:
+            best = (label, res)
+            break
+        log.info(f"{problem.name}: not converged from {label} ({res.status}); "
+                 + ("trying the next start" if k < len(starts) - 1 else "no start left"))
+        if best is None or _better_failure(res, best[1]):
+            best = (label, res)
+    return PointResult(technique, tuple(idx), best[1], time.perf_counter() - t0,
+                       start=best[0], attempts=tried)
+
+
+def _better_failure(a: OptimiseResult, b: OptimiseResult) -> bool:
+    """A least-violation vault says more than a failed solve; then the smaller violation."""
+    ka = (a.stats.get("solved") != "infeasible", a.stats.get("constraint_violation", math.inf))
+    kb = (b.stats.get("solved") != "infeasible", b.stats.get("constraint_violation", math.inf))
+    return ka < kb
+
+
+@dataclass
+class _Task:
+    technique: str
+    idx: tuple
+    problem: dict            # the point's problem as a TOML-shaped dict (picklable)
+    path: str
+    starts: list             # [(label, init or None)]
+
+
+def _work(task: _Task) -> PointResult:
+    """Run one task in a worker: build the problem, solve, never raise."""
+    t0 = time.perf_counter()
+    try:
+        problem = problem_from_dict(task.problem, path=task.path)
+        return solve_point(problem, task.technique, task.starts, task.idx)
+    except Exception as exc:  # a failed point is a row, not a crash of the sweep
+        log.exception("sweep point failed")
+        return PointResult(task.technique, task.idx, None, time.perf_counter() - t0,
+                           error=f"{type(exc).__name__}: {exc}")
+
+
+def _init_worker():
+    # Ctrl-C in a terminal reaches the whole process group: the main process decides
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ.update(WORKER_ENV)
+
+
+# ============================================================================ rows
+def _outcome_words(outcome: str, peak_x: float, problem: Problem) -> str:
+    if outcome == "peak_outside_bar_zone":
+        lim = problem.limits
+        return ("peak beyond the bar zone" if peak_x < lim.bar_x_min
+                else "peak short of the bar zone" if peak_x > lim.bar_x_max
+                else "peak outside the bar zone")
+    return OUTCOME_WORDS.get(outcome, outcome)
+
+
+def _f(v) -> float:
+    return float("nan") if v is None else float(v)
+
+
+def work_fraction(problem: Problem, summary: dict) -> float:
+    """Total positive joint work as a fraction of the take-off energy above ground (the
+    quantity of ``limits.work_fraction_max``)."""
+    W = sum(_f(summary.get(f"W{k}_pos_J")) for k in range(1, problem.n_joints + 1))
+    E0 = _f(summary.get("energy_takeoff_J")) - problem.athlete.mass * G * GROUND_Y
+    return W / E0 if E0 > 0 else float("nan")
+
+
+def make_row(grid: Grid, pr: PointResult, problem: Problem) -> dict:
+    """The sweep.csv row of a point (``result_dir`` empty: the writer fills it)."""
+    row = dict(grid.values(pr.idx))
+    row.update(technique=pr.technique, result_dir="", start=pr.start,
+               attempts=len(pr.attempts), wall_s=float(pr.wall_s))
+    if pr.result is None:
+        row.update(converged=False, verified=False, outcome="error", peak_height_m=math.nan,
+                   peak_x_m=math.nan, release_time_s=math.nan, work_fraction=math.nan,
+                   min_chord_ratio=math.nan, max_bending_moment_Nm=math.nan, status="error",
+                   missed=f"{OUTCOME_WORDS['error']}: {pr.error}", iterations=0)
+        return {c: row[c] for c in grid.keys + COLUMNS}
+    if isinstance(pr.result, SimResult):
+        sim = pr.result
+        ok = sim.outcome == "valid"
+        what = _outcome_words(sim.outcome, _f(sim.summary.get("peak_x_m")), problem)
+        missed = "" if ok else f"{what}: {sim.reason}"
+        row.update(converged=ok, verified=None, status="simulated", missed=missed,
+                   release_time_s=float(sim.release_time) if sim.released else math.nan,
+                   iterations=0)
+    else:
+        res = pr.result
+        sim = res.sim
+        words = []
+        if sim.outcome != "valid":
+            words.append(_outcome_words(sim.outcome, _f(sim.summary.get("peak_x_m")), problem))
+        if not res.converged or not res.stats.get("verified") or sim.outcome != "valid":
+            words.append(res.message or res.status)
+        row.update(converged=bool(res.converged), verified=bool(res.stats.get("verified")),
+                   status=res.status, missed="; ".join(w for w in words if w),
+                   release_time_s=float(res.T), iterations=int(res.stats.get("iterations", 0)))
+    s = sim.summary
+    row.update(outcome=sim.outcome, peak_height_m=_f(s.get("peak_height_m")),
+               peak_x_m=_f(s.get("peak_x_m")), work_fraction=work_fraction(problem, s),
+               min_chord_ratio=_f(s.get("min_chord_ratio")),
+               max_bending_moment_Nm=_f(s.get("max_bending_moment_Nm")))
+    return {c: row[c] for c in grid.keys + COLUMNS}
+
+
+def feasible(row: Mapping) -> bool:
+    """A point that gives a valid vault: converged (kept: a valid simulated vault) and, when
+    re-optimised, verified by the re-simulation."""
+    return (bool(row.get("converged")) and row.get("outcome") == "valid"
+            and row.get("verified") is not False)
+
+
+@dataclass
+class SweepTable:
+    """The result of a sweep: one row per point and technique (``rows``, as in sweep.csv).
+
+    ``complete`` is false when the sweep was stopped before every point was done.
+    """
+
+    axes: tuple
+    rows: list
+    techniques: tuple = TECHNIQUES
+    complete: bool = True
+
+    @property
+    def keys(self) -> tuple:
+        return tuple(a.key for a in self.axes)
+
+    @property
+    def columns(self) -> tuple:
+        return self.keys + COLUMNS
+
+    def of(self, technique: str) -> list:
+        """The rows of one technique, in grid order."""
+        return [r for r in self.rows if r["technique"] == technique]
+
+    def best(self, technique: str | None = None) -> dict | None:
+        """The feasible row with the highest peak (re-optimised rows if there are any)."""
+        if technique is None:
+            technique = "reoptimised" if self.of("reoptimised") else "kept"
+        ok = [r for r in self.of(technique) if feasible(r)]
+        return max(ok, key=lambda r: r["peak_height_m"]) if ok else None
+
+    def counts(self) -> dict:
+        out = {}
+        for t in TECHNIQUES:
+            rows = self.of(t)
+            if rows:
+                out[t] = dict(points=len(rows), feasible=sum(feasible(r) for r in rows),
+                              converged=sum(bool(r["converged"]) for r in rows),
+                              infeasible=sum(not feasible(r) for r in rows),
+                              errors=sum(r["outcome"] == "error" for r in rows))
+        return out
+
+
+def sort_rows(grid: Grid, rows) -> list:
+    order = {idx: i for i, idx in enumerate(grid.points)}
+
+    def key(r):
+        idx = point_index(grid, r)
+        return (order.get(idx, len(order)), TECHNIQUES.index(r["technique"]))
+    return sorted(rows, key=key)
+
+
+def point_index(grid: Grid, row: Mapping) -> tuple | None:
+    """The grid indices of a row (by its values of the varied keys), or None."""
+    idx = []
+    for a in grid.axes:
+        try:
+            idx.append(a.values.index(float(row[a.key])))
+        except (KeyError, ValueError, TypeError):
+            return None
+    return tuple(idx)
+
+
+# ============================================================================ engines
+class _Inline:
+    """In this process, one point after the other (workers = 0)."""
+
+    name = "in this process"
+
+    def submit(self, task):
+        f = cf.Future()
+        f.set_result(_work(task))
+        return f
+
+    def wait(self, pending):
+        return set(pending), set()
+
+    def close(self, cancel=False):
+        pass
+
+
+@contextlib.contextmanager
+def _environment(env: dict):
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class _Local:
+    """Local processes: concurrent.futures.ProcessPoolExecutor (forkserver, else spawn)."""
+
+    #: new pools after worker processes died, before the sweep gives up
+    MAX_RESTARTS = 3
+
+    def __init__(self, workers: int):
+        methods = multiprocessing.get_all_start_methods()
+        self.ctx = multiprocessing.get_context("forkserver" if "forkserver" in methods
+                                               else "spawn")
+        if self.ctx.get_start_method() == "forkserver":
+            self.ctx.set_forkserver_preload(["vaultopt.solve.sweep"])
+        self.workers = workers
+        self.restarts = 0
+        self._env = _environment(WORKER_ENV)
+        self._env.__enter__()     # the workers (started on demand) inherit it
+        self.ex = self._pool()
+        self.name = f"{workers} local process{'es' if workers > 1 else ''}"
+
+    def _pool(self):
+        return cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=self.ctx,
+                                      initializer=_init_worker)
+
+    def submit(self, task):
+        try:
+            return self.ex.submit(_work, task)
+        except BrokenProcessPool:
+            # a worker died (its points are error rows); go on with a new pool
+            self.restarts += 1
+            if self.restarts > self.MAX_RESTARTS:
+                raise SweepError(
+                    "the worker processes keep dying (a script that calls vaultopt.sweep with "
+                    "workers must guard it with `if __name__ == '__main__':`)") from None
+            log.warning("a worker process died; starting new ones")
+            self.ex.shutdown(wait=False, cancel_futures=True)
+            self.ex = self._pool()
+            return self.ex.submit(_work, task)
+
+    def wait(self, pending):
+        done, rest = cf.wait(pending, timeout=1.0, return_when=cf.FIRST_COMPLETED)
+        return done, rest
+
+    def close(self, cancel=False):
+        try:
+            if cancel:
+                self.ex.shutdown(wait=False, cancel_futures=True)
+                # a running point cannot be cancelled: stop its process
+                # (Python >= 3.14 has ProcessPoolExecutor.terminate_workers for this)
+                stop = getattr(self.ex, "terminate_workers", None)
+                if stop is not None:
+                    stop()
+                else:
+                    for p in list((getattr(self.ex, "_processes", None) or {}).values()):
+                        p.terminate()
+            self.ex.shutdown(wait=True)
+        finally:
+            self._env.__exit__(None, None, None)
+
+
+class _Dask:
+    """A Dask distributed cluster: ``dask.distributed.Client(address)``."""
+
+    def __init__(self, scheduler):
+        try:
+            import distributed
+        except ImportError:  # pragma: no cover - depends on the installation
+            raise SweepError("--scheduler needs Dask: pip install 'vaultopt[dask]'") from None
+        self.dist = distributed
+        self.own = not isinstance(scheduler, distributed.Client)
+        try:
+            self.client = distributed.Client(scheduler) if self.own else scheduler
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        self.name = f"Dask cluster at {self.client.scheduler.address}"
+        self.live = set()
+
+    def submit(self, task):
+        fut = self.client.submit(_work, task, pure=False,
+                                 key=f"vaultopt-sweep-{os.getpid()}-{time.time_ns()}")
+        self.live.add(fut)
+        return fut
+
+    def wait(self, pending):
+        try:
+            r = self.dist.wait(list(pending), timeout=1.0, return_when="FIRST_COMPLETED")
+        except self.dist.TimeoutError:
+            return set(), set(pending)
+        self.live -= set(r.done)
+        return set(r.done), set(r.not_done)
+
+    def close(self, cancel=False):
+        # a point already running on a worker runs to its end there; the queued ones go
+        if cancel and self.live:
+            with contextlib.suppress(Exception):
+                self.client.cancel(list(self.live))
+        if self.own:
+            self.client.close()
+
+
+def default_workers() -> int:
+    """The number of cores this process may use."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
+
+
+def open_engine(workers: int | None = None, scheduler=None):
+    """The engine that runs the points: a Dask client (``scheduler``), local processes
+    (``workers``, default the cores) or this process (``workers=0``). Connecting to a
+    scheduler happens here, so a wrong address fails before anything is written."""
+    if scheduler is not None:
+        return _Dask(scheduler)
+    n = default_workers() if workers is None else int(workers)
+    if n < 0:
+        raise SweepError(f"--workers: must be >= 0 (got {n})")
+    return _Inline() if n == 0 else _Local(n)
+
+
+# ============================================================================ the walk
+@dataclass
+class Done:
+    """A point finished earlier (a resumed sweep): its row and, for a converged re-optimised
+    point, a loader of its optimum as a start."""
+
+    row: dict
+    init: Callable | None = None
+
+
+def run(base: Problem, vary, technique: str = "both", workers: int | None = None,
+        scheduler=None, done: Mapping | None = None, on_result: Callable | None = None,
+        progress: Callable | None = None, engine=None) -> SweepTable:
+    """Run a sweep; the rows in memory (``vaultopt.sweep`` and ``vaultopt sweep`` write them).
+
+    Parameters
+    ----------
+    base : Problem
+        The problem; its values of the varied keys pick the seed point.
+    vary : mapping or sequence
+        ``{key: values or "START:STOP:N"}`` or ``["KEY=START:STOP:N", ...]`` (see
+        :func:`as_axes`); several keys make a grid.
+    technique : {"both", "reoptimise", "kept"}
+    workers : int, optional
+        Local worker processes (default: the cores of this machine; 0: in this process).
+    scheduler : str or dask.distributed.Client, optional
+        The address of a Dask distributed scheduler; the points run on its cluster instead.
+    done : mapping, optional
+        ``{(technique, idx): Done}`` of points finished earlier: kept, not recomputed.
+    on_result : callable, optional
+        ``on_result(point_result, problem, row) -> row`` after every point (in the calling
+        process, in order of completion): writes it; may return the row with ``result_dir``.
+    progress : callable, optional
+        ``progress(row, n_done, n_total)`` after every point (also once with ``row=None`` at the
+        start, ``n_done`` = the points already done).
+    engine : optional
+        An engine of :func:`open_engine` to use instead of ``workers`` / ``scheduler``; ``run``
+        closes it.
+
+    Returns
+    -------
+    SweepTable
+    """
+    try:
+        if technique not in TECHNIQUE_CHOICES:
+            raise SweepError(f"--technique: must be one of {', '.join(TECHNIQUE_CHOICES)} "
+                             f"(got {technique!r})")
+        grid = vary if isinstance(vary, Grid) else Grid(as_axes(vary))
+        problems = point_problems(base, grid)
+    except BaseException:
+        if engine is not None:
+            engine.close()
+        raise
+    techs = TECHNIQUE_CHOICES[technique]
+    done = dict(done or {})
+    seed = grid.seed(base)
+    rows = {k: d.row for k, d in done.items() if k[0] in techs}
+    finished = set(rows)
+    todo = [(t, idx) for t in techs for idx in grid.points if (t, idx) not in finished]
+    total = len(todo) + len(finished)
+    inits = {}       # idx -> init tuple of a converged re-optimised point (this run)
+    conv = {idx: bool(d.row.get("converged")) for (t, idx), d in done.items()
+            if t == "reoptimised"}
+
+    def init_of(idx):
+        if idx in inits:
+            return inits[idx]
+        d = done.get(("reoptimised", idx))
+        return d.init() if d is not None and d.init is not None else None
+
+    def starts_for(idx):
+        out = []
+        for p in grid.parents(idx, seed):
+            if conv.get(p):
+                init = init_of(p)
+                if init is not None:
+                    out.append((grid.label(p), init))
+        return out + [(OWN_GUESS, None)]
+
+    def ready(t, idx):
+        return t == "kept" or all(("reoptimised", p) in finished
+                                  for p in grid.parents(idx, seed))
+
+    if progress:
+        progress(None, len(finished), total)
+    log.info(f"sweep of {grid.label(seed)} (seed) over {' x '.join(map(str, grid.shape))} "
+             f"points, {', '.join(techs)}: {len(todo)} to do, {len(finished)} done")
+    pending = {}
+    ok = False
+    eng = engine
+    try:
+        if eng is None:
+            eng = open_engine(workers, scheduler) if todo else _Inline()
+        # the re-optimised seed first (the longest chain), then the kept points fill the workers
+        todo.sort(key=lambda k: (k[0] != "reoptimised", _dist(k[1], seed)
+                                 if k[0] == "reoptimised" else 0))
+        while todo or pending:
+            for k in [k for k in todo if ready(*k)]:
+                todo.remove(k)
+                t, idx = k
+                task = _Task(t, idx, problems[idx].to_dict(), problems[idx].path,
+                             starts_for(idx) if t == "reoptimised" else [])
+                pending[eng.submit(task)] = k
+            if not pending:    # nothing ready and nothing running: cannot happen
+                raise RuntimeError("sweep walk stalled")  # pragma: no cover
+            fin, _ = eng.wait(set(pending))
+            for fut in fin:
+                t, idx = pending.pop(fut)
+                try:
+                    pr = fut.result()
+                except Exception as exc:   # a worker died, the cluster went away ...
+                    pr = PointResult(t, idx, None, math.nan,
+                                     error=f"{type(exc).__name__}: {exc}")
+                row = make_row(grid, pr, problems[idx])
+                if on_result is not None:
+                    row = on_result(pr, problems[idx], row) or row
+                rows[(t, idx)] = row
+                finished.add((t, idx))
+                if t == "reoptimised":
+                    conv[idx] = bool(pr.result is not None and row["converged"])
+                    if conv[idx]:
+                        res = pr.result
+                        inits[idx] = (res.sim.columns, res.profile, float(res.T))
+                log.info(f"{grid.label(idx)} {t}: {row['outcome']}, "
+                         f"{row['peak_height_m']:.3f} m ({row['wall_s']:.1f} s)")
+                if progress:
+                    progress(row, len(finished), total)
+        ok = True
+    finally:
+        if eng is not None:
+            eng.close(cancel=not ok)
+    return SweepTable(axes=grid.axes, rows=sort_rows(grid, rows.values()), techniques=techs,
+                      complete=True)
+
+
+def check_vary(base: Problem, vary) -> Grid:
+    """The grid of ``vary`` with every point's problem validated (ProblemError / SweepError
+    before anything runs)."""
+    grid = Grid(as_axes(vary))
+    for a in grid.axes:
+        get_key(base, a.key)          # unknown or non-numeric key: named
+    point_problems(base, grid)
+    return grid
+
+
+__all__ = ["Axis", "Grid", "Done", "PointResult", "SweepTable", "SweepError", "COLUMNS",
+           "TECHNIQUES", "TECHNIQUE_CHOICES", "OWN_GUESS", "parse_vary", "parse_range",
+           "as_axes", "point_problems", "solve_point", "make_row", "feasible", "run",
+           "check_vary", "default_workers", "open_engine", "work_fraction", "point_index", "sort_rows"]
