@@ -1,0 +1,263 @@
+"""The directory of a sweep: its marker, the rows (sweep.csv), one result directory per point,
+and resuming.
+
+::
+
+    DIR/result.json        kind "sweep": the definition (problem, varied keys and values)
+    DIR/problem.toml       the problem as swept (after any --set)
+    DIR/sweep.csv          one row per point and technique (solve.sweep.COLUMNS)
+    DIR/points/reoptimised/<i>_<j>/   a result directory of `vaultopt optimise`
+    DIR/points/kept/<i>_<j>/          a result directory of `vaultopt simulate`
+    DIR/sweep.json, summary.md, figures/   written by vaultopt.reporting.sweep_report
+
+Every point's directory is written atomically (``store.write_result_dir``) and then its row,
+by replacing sweep.csv atomically; a point counts as finished when it has both. Rerunning the
+same sweep into the directory resumes: finished points are kept, the rest are done. ``force``
+starts over, deleting the directory only if its marker says it is a vaultopt sweep.
+"""
+from __future__ import annotations
+
+import contextlib
+import csv
+import hashlib
+import io
+import json
+import math
+import os
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from vaultopt.problem.types import Problem
+from vaultopt.results import store
+from vaultopt.results.writing import init_from_result, write_optimisation, write_simulation
+from vaultopt.solve.sweep import (COLUMNS, TECHNIQUES, Axis, Done, Grid, SweepTable, point_index,
+                                 sort_rows)
+
+KIND = "sweep"
+CSV_NAME = "sweep.csv"
+#: the result kind of each technique's point directories
+POINT_KIND = {"reoptimised": "optimise", "kept": "simulate"}
+_BOOL = ("converged", "verified")
+_INT = ("attempts", "iterations")
+_TEXT = ("technique", "outcome", "status", "missed", "result_dir", "start")
+
+
+def definition(base: Problem, grid: Grid) -> dict:
+    """What makes two sweeps the same sweep: the problem (as swept) and the varied values."""
+    text = base.to_toml()
+    return {"problem": base.name,
+            "problem_sha256": hashlib.sha256(text.encode()).hexdigest(),
+            "vary": {a.key: list(a.values) for a in grid.axes}}
+
+
+def write_file_atomic(path, content) -> None:
+    """Write one file by a temporary sibling renamed into place."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb" if isinstance(content, bytes) else "w") as fh:
+            fh.write(content)
+            fh.flush()
+            os.fsync(fh.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _marker(path: Path) -> dict | None:
+    try:
+        return json.loads((path / store.MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def rows_csv(keys, rows) -> str:
+    """sweep.csv text: the varied keys, then solve.sweep.COLUMNS; floats exact (repr),
+    booleans true/false, an empty cell for not a number / not applicable."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    names = list(keys) + list(COLUMNS)
+    w.writerow(names)
+    for r in rows:
+        w.writerow([_cell(r.get(n)) for n in names])
+    return buf.getvalue()
+
+
+def _cell(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ""
+    return str(v)
+
+
+def read_rows(path, keys) -> list:
+    """The rows of a sweep.csv, typed as written (the inverse of :func:`rows_csv`)."""
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        out = []
+        for raw in reader:
+            r = {}
+            for n in list(keys) + list(COLUMNS):
+                c = raw.get(n)
+                if c is None:
+                    c = ""
+                if n in _TEXT:
+                    r[n] = c
+                elif n in _BOOL:
+                    r[n] = None if c == "" else c == "true"
+                elif n in _INT:
+                    r[n] = int(c) if c else 0
+                else:
+                    r[n] = float(c) if c else math.nan
+            out.append(r)
+    return out
+
+
+class SweepStore:
+    """A sweep directory opened for writing: new, resumed, or (``force``) started over.
+
+    Raises
+    ------
+    ResultError
+        ``out`` exists and is not a sweep directory (never deleted, even with ``force``), or
+        holds another sweep (without ``force``).
+    """
+
+    def __init__(self, out, base: Problem, grid: Grid, force: bool = False, argv=None):
+        self.out, self.base, self.grid = Path(out), base, grid
+        self.argv = list(sys.argv if argv is None else argv)
+        self.defn = definition(base, grid)
+        self.resumed = False
+        marker = _marker(self.out) if self.out.is_dir() else None
+        if self.out.exists():
+            if not self.out.is_dir():
+                raise store.ResultError(f"{self.out}: exists and is not a directory; "
+                                        "not overwritten")
+            if marker is None or marker.get("kind") != KIND:
+                if any(self.out.iterdir()):
+                    raise store.ResultError(
+                        f"{self.out}: exists and is not a vaultopt sweep directory (no "
+                        f"{store.MARKER} of kind '{KIND}'); not overwritten, not even with "
+                        "--force: choose another --out")
+            elif force:
+                shutil.rmtree(self.out)
+            elif marker.get("definition") != self.defn:
+                raise store.ResultError(
+                    f"{self.out}: holds another sweep ({_differs(marker.get('definition'), self.defn)}"
+                    "); use --force to start it over, or another --out")
+            else:
+                self.resumed = True
+        self.rows = {}
+        if self.resumed and (self.out / CSV_NAME).is_file():
+            for r in read_rows(self.out / CSV_NAME, grid.keys):
+                idx = point_index(grid, r)
+                if idx is not None and r["technique"] in POINT_KIND:
+                    self.rows[(r["technique"], idx)] = r
+        if not self.resumed:
+            self.out.mkdir(parents=True, exist_ok=True)
+            meta = {"kind": KIND, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                    "command": self.argv, "cwd": os.getcwd(), "versions": store.versions(),
+                    "definition": self.defn}
+            write_file_atomic(self.out / "problem.toml", self.base.to_toml())
+            write_file_atomic(self.out / store.MARKER, store.dumps_json(meta))
+            write_file_atomic(self.out / CSV_NAME, rows_csv(grid.keys, []))
+
+    # ------------------------------------------------------------------ points
+    def point_dir(self, technique: str, idx) -> Path:
+        return self.out / "points" / technique / self.grid.dirname(idx)
+
+    def done(self) -> dict:
+        """``{(technique, idx): Done}`` of the finished points: a row (not an error) and its
+        result directory present."""
+        out = {}
+        for (t, idx), r in self.rows.items():
+            d = self.out / r["result_dir"] if r["result_dir"] else None
+            if r["outcome"] == "error" or d is None or not d.is_dir():
+                continue
+            m = _marker(d)
+            if m is None or m.get("kind") != POINT_KIND[t]:
+                continue
+            init = None
+            if t == "reoptimised" and r["converged"]:
+                init = (lambda p=d: init_from_result(p, self.base))
+            out[(t, idx)] = Done(row=r, init=init)
+        return out
+
+    def on_result(self, pr, problem: Problem, row: dict) -> dict:
+        """Write a finished point: its result directory, then its row in sweep.csv."""
+        row = dict(row)
+        if pr.result is not None:
+            d = self.point_dir(pr.technique, pr.idx)
+            force = False
+            if d.exists():   # left by an unfinished earlier run: replace it only if ours
+                m = _marker(d)
+                if m is None or m.get("kind") != POINT_KIND[pr.technique]:
+                    raise store.ResultError(f"{d}: exists and is not a vaultopt result "
+                                            "directory; not overwritten")
+                force = True
+            if pr.technique == "kept":
+                write_simulation(problem, pr.result, d, force=force, argv=self.argv)
+            else:
+                write_optimisation(problem, pr.result, d, force=force, argv=self.argv)
+            row["result_dir"] = d.relative_to(self.out).as_posix()
+        self.rows[(pr.technique, pr.idx)] = row
+        self.write_rows()
+        return row
+
+    def write_rows(self) -> None:
+        rows = sort_rows(self.grid, self.rows.values())
+        write_file_atomic(self.out / CSV_NAME, rows_csv(self.grid.keys, rows))
+
+    def all_rows(self, techniques=None) -> list:
+        rows = [r for (t, _), r in self.rows.items() if techniques is None or t in techniques]
+        return sort_rows(self.grid, rows)
+
+    def write_files(self, files: dict) -> None:
+        """Further files of the sweep (name -> str or bytes), each written atomically."""
+        for name, content in files.items():
+            write_file_atomic(self.out / name, content)
+
+
+def _differs(old, new) -> str:
+    if not isinstance(old, dict):
+        return "no definition recorded"
+    if old.get("problem_sha256") != new["problem_sha256"]:
+        return "a different problem" + (f" ({old.get('problem')})"
+                                        if old.get("problem") != new["problem"] else "")
+    ov, nv = old.get("vary", {}), new["vary"]
+    if list(ov) != list(nv):
+        return f"varies {', '.join(ov)}, not {', '.join(nv)}"
+    return "other values of " + ", ".join(k for k in nv if ov.get(k) != nv[k])
+
+
+def load_sweep(path) -> SweepTable:
+    """The table of a sweep directory (its sweep.csv, the grid from its marker)."""
+    p = Path(path)
+    m = _marker(p) if p.is_dir() else None
+    if m is None or m.get("kind") != KIND:
+        raise store.ResultError(f"{p}: not a vaultopt sweep directory (no {store.MARKER} of "
+                                f"kind '{KIND}')")
+    axes = tuple(Axis(k, v) for k, v in m["definition"]["vary"].items())
+    grid = Grid(axes)
+    rows = read_rows(p / CSV_NAME, grid.keys) if (p / CSV_NAME).is_file() else []
+    rows = sort_rows(grid, [r for r in rows if point_index(grid, r) is not None
+                            and r["technique"] in POINT_KIND])
+    techs = tuple(t for t in TECHNIQUES if any(r["technique"] == t for r in rows))
+    complete = False
+    with contextlib.suppress(OSError, ValueError):
+        complete = bool(json.loads((p / "sweep.json").read_text()).get("complete"))
+    return SweepTable(axes=axes, rows=rows, techniques=techs or TECHNIQUES, complete=complete)
