@@ -1,0 +1,458 @@
+"""What a sweep says: figures (height against the parameter; a height map), sweep.json and
+summary.md in words; and :func:`sweep_to_dir`, the sweep written into its directory.
+
+Figures (matplotlib Agg, the project's style of ``figures.py``; byte-reproducible: the same rows
+give the same PNG/SVG bytes):
+
+* one varied key: the peak CoM height against it, re-optimised (solid) and kept (dashed), each
+  infeasible point marked by its reason, the best point starred (``figures/height.png``);
+* two: the re-optimised (and kept) height as a map with contours, the infeasible cells shaded
+  and hatched by their reason, the best point starred (``figures/height_map.png``);
+* more: no figure (the table and summary.md say it).
+
+Keys with a single value do not count as varied for the figures.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from matplotlib.lines import Line2D
+from matplotlib.patches import Patch, Rectangle
+
+from vaultopt.problem.keys import key_label
+from vaultopt.problem.parse import load_problem
+from vaultopt.problem.types import Problem
+from vaultopt.reporting.figures import COLORS, figure_files, new_figure, styled
+from vaultopt.results.store import dumps_json
+from vaultopt.results.sweep_store import SweepStore
+from vaultopt.solve import sweep as sw
+
+#: within this of the best height (m), a point is "within 5 cm of the best"
+NEAR_BEST_M = 0.05
+#: markers and hatches of the reasons of infeasible points, in order of first appearance
+MARKERS = ["X", "v", "^", "D", "P", "s", "<", ">"]
+HATCHES = ["///", "\\\\\\", "xxx", "...", "---", "|||", "+++", "ooo"]
+TECH_STYLE = {"reoptimised": dict(color=COLORS[0], ls="-", marker="o", label="re-optimised"),
+              "kept": dict(color=COLORS[1], ls="--", marker="s",
+                           label="kept (the problem's own torques)")}
+
+
+_TECH_WORD = {"reoptimised": "re-optimised", "kept": "kept"}
+
+
+def reason_of(row) -> str:
+    """The reason of an infeasible point in a few words ('' for a feasible one): the leading
+    words of its ``missed`` ("throws the athlete back", "peak beyond the bar zone",
+    "no vault meets every limit", ...)."""
+    if sw.feasible(row):
+        return ""
+    if row["outcome"] == "error":
+        return "the computation failed"
+    words = (row.get("missed") or "").split(";")[0].split(":")[0].strip()
+    if row["converged"] and row.get("verified") is False and row["outcome"] == "valid":
+        return "not verified by the re-simulation"
+    return words or row["outcome"]
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.4g}"
+
+
+def _labelled(key, base):
+    sym, unit, _ = key_label(key, base)
+    return sym, unit
+
+
+def _axis_title(key, base) -> str:
+    sym, unit = _labelled(key, base)
+    name = key if sym == key else f"{sym} = {key}"
+    return f"{name} ({unit})" if unit else name
+
+
+def _value_text(key, v, base) -> str:
+    sym, unit = _labelled(key, base)
+    return f"{sym} = {_fmt(v)}" + (f" {unit}" if unit else "")
+
+
+def varied_axes(table) -> list:
+    """The axes with more than one value (the dimensions of the figures)."""
+    return [i for i, a in enumerate(table.axes) if len(a.values) > 1]
+
+
+def _reasons(table) -> list:
+    out = []
+    for r in table.rows:
+        why = reason_of(r)
+        if why and why not in out:
+            out.append(why)
+    return out
+
+
+# ============================================================================ figures
+@styled
+def height_figure(table, base: Problem | None = None):
+    """Peak CoM height against the one varied key: re-optimised and kept, infeasible points
+    marked by their reason, the best point starred."""
+    (ax_i,) = varied_axes(table)
+    key = table.axes[ax_i].key
+    fig = new_figure(6.5, 4.2)
+    ax = fig.subplots()
+    reasons = _reasons(table)
+    handles = []
+    for tech in table.techniques:
+        rows = table.of(tech)
+        if not rows:
+            continue
+        st = TECH_STYLE[tech]
+        x = np.array([r[key] for r in rows])
+        h_all = np.array([r["peak_height_m"] for r in rows])
+        ok = np.array([sw.feasible(r) for r in rows])
+        # a faint line through every vault (valid or not), markers on the valid ones
+        ax.plot(x, h_all, color=st["color"], ls=st["ls"], alpha=0.35, lw=1.0)
+        ax.plot(x, np.where(ok, h_all, np.nan), color=st["color"], ls=st["ls"],
+                marker=st["marker"], ms=4)
+        handles.append(Line2D([], [], color=st["color"], ls=st["ls"], marker=st["marker"],
+                              ms=4, label=st["label"]))
+        for r in rows:
+            why = reason_of(r)
+            if not why:
+                continue
+            y = r["peak_height_m"]
+            m = MARKERS[reasons.index(why) % len(MARKERS)]
+            if math.isfinite(y):
+                ax.plot([r[key]], [y], ls="none", marker=m, ms=7, mfc="none",
+                        mec=st["color"], mew=1.3)
+            else:   # no height at all: at the bottom edge
+                ax.plot([r[key]], [0.0], ls="none", marker=m, ms=7, mfc="none",
+                        mec=st["color"], mew=1.3, transform=ax.get_xaxis_transform(),
+                        clip_on=False)
+    for why in reasons:
+        handles.append(Line2D([], [], ls="none", marker=MARKERS[reasons.index(why) % len(MARKERS)],
+                              mfc="none", mec="0.3", ms=7,
+                              label=f"not a valid vault: {why}"))
+    best = table.best()
+    if best is not None:
+        ax.plot([best[key]], [best["peak_height_m"]], ls="none", marker="*", ms=15,
+                color="#ffbf00", mec="k", mew=0.6, zorder=5)
+        handles.append(Line2D([], [], ls="none", marker="*", ms=12, color="#ffbf00", mec="k",
+                              mew=0.6, label=f"best: {best['peak_height_m']:.3f} m at "
+                                             f"{_value_text(key, best[key], base)}"))
+    ax.set_xlabel(_axis_title(key, base))
+    ax.set_ylabel("peak CoM height above ground (m)")
+    ax.set_title(f"Peak height against {_labelled(key, base)[0]}: technique "
+                 + " or ".join(TECH_STYLE[t]["label"].split(" (")[0] for t in table.techniques
+                               if table.of(t)))
+    ax.legend(handles=handles, loc="best", frameon=False)
+    return fig
+
+
+def _cells(vals):
+    """Cell edges around grid values (half-way to the neighbours)."""
+    v = np.asarray(vals, float)
+    mid = (v[1:] + v[:-1]) / 2
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+@styled
+def height_map_figure(table, base: Problem | None = None):
+    """Peak CoM height over the two varied keys (one panel per technique): a map with
+    contours, the infeasible cells shaded and hatched by reason, the best point starred."""
+    ia, ib = varied_axes(table)
+    ka, kb = table.axes[ia].key, table.axes[ib].key
+    va, vb = table.axes[ia].values, table.axes[ib].values
+    techs = [t for t in table.techniques if table.of(t)]
+    fig = new_figure(5.2 * len(techs) + 0.8, 4.6)
+    axes = np.atleast_1d(fig.subplots(1, len(techs), squeeze=False)).ravel()
+    reasons = _reasons(table)
+    H = {}
+    for t in techs:
+        grid = np.full((len(vb), len(va)), np.nan)
+        for r in table.of(t):
+            if sw.feasible(r):
+                grid[vb.index(r[kb]), va.index(r[ka])] = r["peak_height_m"]
+        H[t] = grid
+    allh = np.concatenate([g[np.isfinite(g)] for g in H.values()] + [np.array([])])
+    vmin, vmax = (float(allh.min()), float(allh.max())) if allh.size else (0.0, 1.0)
+    if vmax - vmin < 1e-3:
+        vmin, vmax = vmin - 0.01, vmax + 0.01
+    ea, eb = _cells(va), _cells(vb)
+    mesh = None
+    best = table.best()
+    for ax, t in zip(axes, techs):
+        g = np.ma.masked_invalid(H[t])
+        mesh = ax.pcolormesh(ea, eb, g, cmap="viridis", vmin=vmin, vmax=vmax, shading="flat")
+        if np.isfinite(H[t]).sum() >= 4 and min(len(va), len(vb)) >= 2:
+            levels = np.arange(math.floor(vmin * 20) / 20, vmax + 1e-9, 0.05)
+            if len(levels) >= 2:
+                cs = ax.contour(va, vb, g, levels=levels, colors="w", linewidths=0.8)
+                ax.clabel(cs, fmt="%.2f", fontsize=7)
+        for r in table.of(t):
+            why = reason_of(r)
+            if not why:
+                continue
+            i, j = va.index(r[ka]), vb.index(r[kb])
+            k = reasons.index(why)
+            ax.add_patch(Rectangle((ea[i], eb[j]), ea[i + 1] - ea[i], eb[j + 1] - eb[j],
+                                   facecolor="0.85", edgecolor="0.35",
+                                   hatch=HATCHES[k % len(HATCHES)], lw=0.0))
+        if best is not None and t == best["technique"]:
+            ax.plot([best[ka]], [best[kb]], ls="none", marker="*", ms=15, color="#ffbf00",
+                    mec="k", mew=0.6, zorder=5)
+        ax.set_xlim(ea[0], ea[-1])
+        ax.set_ylim(eb[0], eb[-1])
+        ax.set_xlabel(_axis_title(ka, base))
+        ax.set_ylabel(_axis_title(kb, base))
+        ax.set_title(TECH_STYLE[t]["label"])
+        ax.grid(False)
+    fig.colorbar(mesh, ax=list(axes), label="peak CoM height above ground (m)")
+    handles = [Patch(facecolor="0.85", edgecolor="0.35", hatch=HATCHES[k % len(HATCHES)],
+                     label=f"infeasible: {why}") for k, why in enumerate(reasons)]
+    if best is not None:
+        handles.append(Line2D([], [], ls="none", marker="*", ms=12, color="#ffbf00", mec="k",
+                              mew=0.6, label=f"best: {best['peak_height_m']:.3f} m"))
+    if handles:
+        fig.legend(handles=handles, loc="outside lower center", ncols=min(3, len(handles)),
+                   frameon=False)
+    fig.suptitle("Peak CoM height over the grid (white contours every 5 cm)")
+    return fig
+
+
+def sweep_figures(table, base: Problem | None = None) -> dict:
+    """{name: Figure} of a sweep: ``height`` for one varied key, ``height_map`` for two."""
+    n = len(varied_axes(table))
+    if n == 1:
+        return {"height": height_figure(table, base)}
+    if n == 2:
+        return {"height_map": height_map_figure(table, base)}
+    return {}
+
+
+# ============================================================================ words
+def near_best(table) -> tuple:
+    """(rows within NEAR_BEST_M of the best, {key: (min, max)} over them)."""
+    best = table.best()
+    if best is None:
+        return [], {}
+    rows = [r for r in table.of(best["technique"])
+            if sw.feasible(r) and r["peak_height_m"] >= best["peak_height_m"] - NEAR_BEST_M]
+    return rows, {k: (min(r[k] for r in rows), max(r[k] for r in rows)) for k in table.keys}
+
+
+def _thing(table) -> str:
+    whats = {key_label(k)[2] for k in table.keys}
+    return whats.pop() if len(whats) == 1 else "choice"
+
+
+def summary_md(table, base: Problem, files=()) -> str:
+    """summary.md: the best point, what is within 5 cm of it, kept against re-optimised, the
+    infeasible points and their reasons, in words."""
+    keys = table.keys
+    L = [f"# Sweep of {base.name}: {' × '.join(keys)}", ""]
+    for a in table.axes:
+        L.append(f"* {_axis_title(a.key, base)}: {len(a.values)} value"
+                 f"{'s' if len(a.values) > 1 else ''}, {_fmt(a.values[0])}"
+                 + (f" … {_fmt(a.values[-1])}" if len(a.values) > 1 else ""))
+    techs = {"reoptimised": "re-optimised (every point its own optimal torques)",
+             "kept": "kept (the problem's own torques re-simulated)"}
+    L.append(f"* technique: {'; '.join(techs[t] for t in table.techniques)}")
+    n_pts = int(np.prod([len(a.values) for a in table.axes]))
+    L.append(f"* {n_pts} point{'s' if n_pts > 1 else ''}"
+             + ("" if table.complete else " — **stopped before every point was done**"))
+    L.append("")
+    best = table.best()
+    if best is None:
+        L.append(f"**No feasible point**: no point gives a valid vault "
+                 f"({', '.join(techs[t].split(' (')[0] for t in table.techniques)}).")
+    else:
+        vals = ", ".join(_value_text(k, best[k], base) for k in keys)
+        L.append(f"**Best {_thing(table)} for this athlete: {vals} -> {best['peak_height_m']:.3f} m** "
+                 f"(peak CoM height above ground, {_TECH_WORD[best['technique']]}, "
+                 f"re-simulated; peak at x = {best['peak_x_m']:+.3f} m, release at "
+                 f"{best['release_time_s']:.3f} s, work {best['work_fraction']:.1%} of the "
+                 f"take-off energy; `{best['result_dir']}`).")
+        rows, ranges = near_best(table)
+        rng = ", ".join(f"{key_label(k, base)[0]} in [{_fmt(lo)}, {_fmt(hi)}]"
+                        for k, (lo, hi) in ranges.items())
+        L.append("")
+        L.append(f"Within 5 cm of the best ({best['peak_height_m'] - NEAR_BEST_M:.3f} m or "
+                 f"more): {rng} ({len(rows)} of {len(table.of(best['technique']))} points).")
+        if best["technique"] == "reoptimised" and table.of("kept"):
+            kb = table.best("kept")
+            L.append("")
+            if kb is None:
+                L.append("With the technique kept, no point gives a valid vault.")
+            else:
+                at = ", ".join(_value_text(k, kb[k], base) for k in keys)
+                same = next((r for r in table.of("reoptimised")
+                             if all(r[k] == kb[k] for k in keys) and sw.feasible(r)), None)
+                L.append(f"With the technique kept (the problem's own torques) the best is "
+                         f"{kb['peak_height_m']:.3f} m, at {at}"
+                         + (f"; re-optimised there: {same['peak_height_m']:.3f} m "
+                            f"({same['peak_height_m'] - kb['peak_height_m']:+.3f} m)"
+                            if same is not None else "") + ".")
+    L.append("")
+    L.append("| technique | points | valid vault | infeasible | reasons |")
+    L.append("|---|---:|---:|---:|---|")
+    for t in table.techniques:
+        rows = table.of(t)
+        if not rows:
+            continue
+        why = {}
+        for r in rows:
+            w = reason_of(r)
+            if w:
+                why[w] = why.get(w, 0) + 1
+        L.append(f"| {_TECH_WORD[t]} | {len(rows)} | {sum(sw.feasible(r) for r in rows)} | "
+                 f"{sum(not sw.feasible(r) for r in rows)} | "
+                 + ("; ".join(f"{n} {w}" for w, n in why.items()) or "–") + " |")
+    vi = varied_axes(table)
+    if len(vi) == 1:
+        key = table.axes[vi[0]].key
+        sym, unit = _labelled(key, base)
+        L += ["", f"## Peak height against {sym}", "",
+              f"| {sym}{f' ({unit})' if unit else ''} | "
+              + " | ".join(f"{_TECH_WORD[t]} (m)" for t in table.techniques) + " | note |",
+              "|---:|" + "---:|" * len(table.techniques) + "---|"]
+        for v in table.axes[vi[0]].values:
+            cells, notes = [], []
+            for t in table.techniques:
+                r = next((r for r in table.of(t) if r[key] == v), None)
+                if r is None:
+                    cells.append("–")
+                    continue
+                h = r["peak_height_m"]
+                ok = sw.feasible(r)
+                cells.append((f"{h:.3f}" if math.isfinite(h) else "–") + ("" if ok else " ✗"))
+                if not ok:
+                    notes.append(f"{_TECH_WORD[t]}: {reason_of(r)}")
+            L.append(f"| {_fmt(v)} | " + " | ".join(cells) + f" | {'; '.join(notes)} |")
+        slope = _slope(table, key)
+        if slope:
+            L += ["", slope]
+        L += ["", "✗: not a valid vault (kept: the height of that failed vault; re-optimised: "
+                  "of the closest vault found)."]
+    bad = [r for r in table.rows if not sw.feasible(r)]
+    if bad:
+        L += ["", "## Infeasible points", ""]
+        for r in bad:
+            m = r["missed"] or r["status"]
+            m = m if len(m) <= 300 else m[:297] + "..."
+            L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
+                     f"({_TECH_WORD[r['technique']]}): {m}")
+    if files:
+        L += ["", "Files: " + ", ".join(f"`{f}`" for f in files) + "."]
+    return "\n".join(L) + "\n"
+
+
+def _slope(table, key) -> str:
+    """What one step of the varied key is worth, from a straight line through the valid
+    re-optimised points."""
+    rows = [r for r in table.of("reoptimised") if sw.feasible(r)]
+    if len(rows) < 2:
+        return ""
+    x = np.array([r[key] for r in rows])
+    y = np.array([r["peak_height_m"] for r in rows])
+    k = float(np.polyfit(x, y, 1)[0])
+    vals = np.array(table.axes[varied_axes(table)[0]].values)
+    step = float(np.median(np.abs(np.diff(vals))))
+    sym, unit, _ = key_label(key)
+    return (f"Re-optimised, the height changes by {k * step:+.3f} m per step of {_fmt(step)}"
+            f"{' ' + unit if unit else ''} in {sym} (straight line through the {len(rows)} "
+            "valid points).")
+
+
+def sweep_json(table, base: Problem, extra=None) -> dict:
+    """sweep.json: the definition, counts, the best point(s) and the near-best ranges."""
+    rows, ranges = near_best(table)
+    out = dict(kind="sweep", problem=base.name,
+               vary={a.key: list(a.values) for a in table.axes},
+               techniques=list(table.techniques), complete=table.complete,
+               counts=table.counts(), best=table.best(),
+               best_kept=table.best("kept") if table.of("kept") else None,
+               near_best_m=NEAR_BEST_M, near_best_ranges={k: list(v) for k, v in ranges.items()},
+               near_best_points=len(rows))
+    out.update(extra or {})
+    return out
+
+
+# ============================================================================ the sweep directory
+def sweep_to_dir(base: Problem, vary, out, technique="both", workers=None, scheduler=None,
+                 force=False, argv=None, progress=None, vector="svg"):
+    """Run a sweep into the directory ``out`` (resumed if it holds the same sweep) and write
+    sweep.csv, one result directory per point, sweep.json, summary.md and figures/.
+
+    Returns
+    -------
+    (SweepTable, SweepStore)
+        The table of the techniques run, and the store (``store.resumed``).
+    """
+    t0 = time.perf_counter()
+    grid = sw.check_vary(base, vary)
+    if technique not in sw.TECHNIQUE_CHOICES:
+        raise sw.SweepError(f"--technique: must be one of {', '.join(sw.TECHNIQUE_CHOICES)} "
+                            f"(got {technique!r})")
+    engine = sw.open_engine(workers, scheduler)     # a wrong address fails before writing
+    try:
+        store = SweepStore(out, base, grid, force=force, argv=argv)
+    except BaseException:
+        engine.close()
+        raise
+    techs = sw.TECHNIQUE_CHOICES[technique]
+    try:
+        table = sw.run(base, grid, technique=technique, done=store.done(),
+                       on_result=store.on_result, progress=progress, engine=engine)
+    except BaseException:
+        part = sw.SweepTable(axes=grid.axes, rows=store.all_rows(techs), techniques=techs,
+                             complete=False)
+        store.write_files({"sweep.json": dumps_json(sweep_json(part, base))})
+        raise
+    figs = sweep_figures(table, base)
+    files = figure_files(figs, vector=vector)
+    names = ["sweep.csv", "sweep.json", "summary.md"] + sorted(files) + ["points/"]
+    files["sweep.json"] = dumps_json(sweep_json(table, base, dict(
+        wall_s=time.perf_counter() - t0, resumed=store.resumed)))
+    files["summary.md"] = summary_md(table, base, names)
+    store.write_files(files)
+    return table, store
+
+
+def sweep(problem, vary, technique: str = "both", workers: int | None = None, scheduler=None,
+          out=None, force: bool = False, progress=None) -> sw.SweepTable:
+    """Vary problem keys over a grid; the technique re-optimised at every point and/or kept.
+
+    Parameters
+    ----------
+    problem : Problem or path
+        The problem (or its TOML file).
+    vary : mapping
+        ``{key: values}``: a dotted numeric key of the problem (``pole.stiffness``,
+        ``takeoff.vx``, ``athlete.segments[1].mass``) and a sequence of values or a
+        ``"START:STOP:N"`` string; several keys make a grid.
+    technique : {"both", "reoptimise", "kept"}
+    workers : int, optional
+        Local worker processes (default: the cores; 0: in this process). A script that uses
+        worker processes must guard its entry point with ``if __name__ == "__main__":``.
+    scheduler : str or dask.distributed.Client, optional
+        A Dask distributed scheduler address: the points run on its cluster.
+    out : path, optional
+        A sweep directory to write (and resume from): sweep.csv, sweep.json, summary.md,
+        figures/, one result directory per point. None: nothing written.
+    force : bool
+        Start the sweep in ``out`` over.
+    progress : callable, optional
+        ``progress(row, n_done, n_total)`` after every point.
+
+    Returns
+    -------
+    SweepTable
+        ``.rows``: one dict per point and technique (the columns of sweep.csv); ``.best()``.
+    """
+    if not isinstance(problem, Problem):
+        problem = load_problem(problem)
+    if out is None:
+        return sw.run(problem, vary, technique=technique, workers=workers, scheduler=scheduler,
+                      progress=progress)
+    return sweep_to_dir(problem, vary, out, technique=technique, workers=workers,
+                        scheduler=scheduler, force=force, progress=progress)[0]
