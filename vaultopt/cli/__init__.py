@@ -1,4 +1,4 @@
-"""Command line: ``vaultopt simulate | pole | optimise | compare | export``.
+"""Command line: ``vaultopt simulate | pole | optimise | compare | export | sweep``.
 
 Parsing and printing only; the work is in workflows.py. Errors in the user's input end with one
 line on stderr naming the file, the key and the problem, exit status 2, and nothing written.
@@ -12,6 +12,7 @@ from vaultopt._version import __version__
 from vaultopt.cli import optimise as cli_optimise
 from vaultopt.cli import report as cli_report
 from vaultopt.cli import simulate as cli_simulate
+from vaultopt.cli import sweep as cli_sweep
 from vaultopt.cli.errors import UserError
 from vaultopt.problem.validate import ProblemError
 from vaultopt.results.store import ResultError
@@ -22,6 +23,7 @@ EXAMPLES = {
     "optimise": "example:\n  vaultopt optimise problems/reijne2016.toml --out results/reijne2016",
     "compare": "example:\n  vaultopt compare results/reijne2016 results/reijne2016-handtuned --out results/compare",
     "export": "example:\n  vaultopt export results/reijne2016 --rate 100",
+    "sweep": cli_sweep.EXAMPLE,
 }
 
 
@@ -38,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
         return sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES[name],
                               formatter_class=argparse.RawDescriptionHelpFormatter)
 
-    for module in (cli_simulate, cli_optimise, cli_report):  # each command in its module
+    for module in (cli_simulate, cli_optimise, cli_report, cli_sweep):  # each command in its module
         module.register(add)
     return p
 
