@@ -90,3 +90,267 @@ def test_pole_length_moves_the_takeoff(ref):
     # an explicit takeoff.x wins over the move
     q = set_keys(ref, {"takeoff.x": 3.9, "pole.length": 4.8})
     assert q.takeoff.x == 3.9
+
+
+# ============================================================================ the grid and its walk
+from vaultopt.reporting import sweep_report as rep  # noqa: E402
+from vaultopt.reporting.figures import figure_files  # noqa: E402
+from vaultopt.results.sweep_store import load_sweep, read_rows  # noqa: E402
+from vaultopt.solve import sweep as sw  # noqa: E402
+
+
+def test_parse_vary():
+    a = sw.parse_vary("pole.stiffness=2400:2650:3")
+    assert a.key == "pole.stiffness" and a.values == (2400.0, 2525.0, 2650.0)
+    assert sw.parse_vary("takeoff.vx=-9,-8.5").values == (-9.0, -8.5)
+    assert sw.parse_vary("pole.length=4.5:4.5:1").values == (4.5,)
+    for bad, frag in [("pole.stiffness", "expected KEY=START:STOP:N"),
+                      ("pole.stiffness=1:2", "expected START:STOP:N"),
+                      ("pole.stiffness=1:2:x", "N must be a whole number"),
+                      ("pole.stiffness=1:2:0", "N must be >= 1"),
+                      ("pole.stiffness=1:2:1", "START = STOP"),
+                      ("pole.stiffness=1,1", "distinct"),
+                      ("pole.stiffness=1:inf:2", "finite")]:
+        with pytest.raises(sw.SweepError, match=frag):
+            sw.parse_vary(bad)
+    with pytest.raises(sw.SweepError, match="varied more than once"):
+        sw.as_axes(["pole.stiffness=1:2:2", "pole.stiffness=3:4:2"])
+
+
+def test_walk_seed_and_parents(ref):
+    g = sw.Grid(sw.as_axes({"pole.stiffness": "2200:3200:11", "pole.length": "4.3:5.0:8"}))
+    seed = g.seed(ref)
+    assert g.values(seed) == {"pole.stiffness": 2500.0, "pole.length": 4.6}   # nearest to 2522, 4.57
+    assert g.parents(seed, seed) == []
+    assert g.dirname((3, 5)) == "03_5"
+    # every other point has a parent one step nearer to the seed, so the walk reaches it
+    for idx in g.points:
+        if idx != seed:
+            ps = g.parents(idx, seed)
+            assert ps and all(sum(abs(a - b) for a, b in zip(p, idx)) == 1 for p in ps)
+
+
+def test_check_vary_validates_every_point(ref):
+    with pytest.raises(vaultopt.ProblemError, match="pole.stiffness: must be > 0"):
+        sw.check_vary(ref, {"pole.stiffness": [2500.0, -1.0]})
+    with pytest.raises(vaultopt.ProblemError, match="pole.stifness: unknown key"):
+        sw.check_vary(ref, {"pole.stifness": [2500.0]})
+
+
+# ============================================================================ infeasible points
+def test_infeasible_points_are_rows_with_reasons(ref):
+    """Kept: a slow take-off (vx = -7 m/s) is simulated, not a crash. Re-optimised: a point
+    whose solve cannot converge (max_iter 1) is tried from its converged neighbour and from the
+    problem's guess, then reported with the reason in words (in this process: workers=0)."""
+    t = vaultopt.sweep(ref, vary={"takeoff.vx": [-7.0]}, technique="kept", workers=0)
+    (row,) = t.rows
+    assert row["converged"] is False and row["outcome"] != "valid"
+    assert row["missed"] and row["missed"].split(":")[0] in rep.reason_of(row)
+    assert any(w in row["missed"] for w in ("throws the athlete back", "bar zone", "straighten",
+                                            "vertical", "below ground", "pull on the box"))
+    assert t.best() is None
+
+    # mesh 6: half the cost of the default 12, and the reference optimum still verifies on it
+    base = set_keys(ref, {"optimisation.max_refinements": 0, "optimisation.mesh_intervals": 6})
+    t = sw.run(base, {"optimisation.max_iter": [3000, 1]}, technique="reoptimise", workers=0)
+    good, bad = t.rows
+    assert good["converged"] and good["verified"] and good["start"] == sw.OWN_GUESS
+    assert bad["converged"] is False and bad["attempts"] == 2       # neighbour, own guess
+    assert "did not converge" in bad["missed"] or "no vault meets" in bad["missed"]
+    assert not sw.feasible(bad) and rep.reason_of(bad)
+    assert t.best()["optimisation.max_iter"] == 3000
+
+
+# ============================================================================ the CLI sweep
+def cli(*args, **kw):
+    return subprocess.run([sys.executable, "-m", "vaultopt", *map(str, args)],
+                          capture_output=True, text=True, cwd=ROOT, **kw)
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    """One 3-point stiffness sweep, both techniques, through the CLI (2 worker processes)."""
+    out = tmp_path_factory.mktemp("sweep") / "stiffness"
+    t0 = time.perf_counter()
+    r = cli("sweep", REF, "--vary", "pole.stiffness=2400:2650:3", "--technique", "both",
+            "--workers", 2, "--out", out)
+    return out, r, time.perf_counter() - t0
+
+
+def test_cli_sweep_both(swept, ref):
+    out, r, _ = swept
+    assert r.returncode == 0, r.stderr
+    assert "%|" in r.stderr and "sweep" in r.stderr        # the tqdm bar, on stderr
+    assert "best (reoptimised): pole.stiffness = " in r.stdout
+    head = (out / "sweep.csv").read_text().splitlines()[0].split(",")
+    assert head[:15] == ["pole.stiffness", "technique", "converged", "verified", "outcome",
+                         "peak_height_m", "peak_x_m", "release_time_s", "work_fraction",
+                         "min_chord_ratio", "max_bending_moment_Nm", "status", "missed",
+                         "wall_s", "result_dir"]
+    t = load_sweep(out)
+    assert [(r["pole.stiffness"], r["technique"]) for r in t.rows] == [
+        (v, tech) for v in (2400.0, 2525.0, 2650.0) for tech in ("reoptimised", "kept")]
+    for row in t.rows:
+        res = vaultopt.load_result(out / row["result_dir"])
+        assert res.kind == ("optimise" if row["technique"] == "reoptimised" else "simulate")
+        assert vaultopt.load_problem(res.path / "problem.toml").pole.stiffness == row["pole.stiffness"]
+    reo = t.of("reoptimised")
+    assert all(r["converged"] and r["verified"] for r in reo)
+    # the walk: the seed (2525, nearest to 2522) from the problem's guess, its neighbours from it
+    assert [r["start"] for r in reo] == ["pole.stiffness=2525", sw.OWN_GUESS,
+                                         "pole.stiffness=2525"]
+    for a, b in zip(reo, t.of("kept")):       # re-optimising never loses height
+        assert a["peak_height_m"] >= b["peak_height_m"] - 1e-3
+    assert 0.19 < reo[1]["work_fraction"] < 0.21
+    js = json.loads((out / "sweep.json").read_text())
+    assert js["complete"] and js["best"]["peak_height_m"] == max(r["peak_height_m"] for r in reo)
+    assert js["counts"]["reoptimised"]["points"] == 3
+    assert json.loads((out / "result.json").read_text())["kind"] == "sweep"
+    md = (out / "summary.md").read_text()
+    assert "**Best pole for this athlete: B = " in md and "Within 5 cm of the best" in md
+    assert "B in [" in md
+    # the figure is byte-reproducible: rendered again from the table, the same bytes
+    png = (out / "figures" / "height.png").read_bytes()
+    again = figure_files(rep.sweep_figures(load_sweep(out), vaultopt.load_problem(out / "problem.toml")))
+    assert again["figures/height.png"] == png
+
+
+def test_resume_recomputes_only_the_missing_points(swept, tmp_path):
+    src, r, _ = swept
+    assert r.returncode == 0
+    out = tmp_path / "resumed"
+    shutil.copytree(src, out)
+    keys = ["pole.stiffness"]
+    before = {(r["pole.stiffness"], r["technique"]): r for r in read_rows(out / "sweep.csv", keys)}
+    # drop one re-optimised point (row and result directory) and one kept row (its directory
+    # stays, as if the run had stopped between the two writes)
+    lines = (out / "sweep.csv").read_text().splitlines(keepends=True)
+    keep = [ln for ln in lines if not ln.startswith(("2650.0,reoptimised", "2400.0,kept"))]
+    assert len(keep) == len(lines) - 2
+    (out / "sweep.csv").write_text("".join(keep))
+    shutil.rmtree(out / before[(2650.0, "reoptimised")]["result_dir"])
+    r2 = cli("sweep", REF, "--vary", "pole.stiffness=2400:2650:3", "--workers", 1, "--out", out,
+             "--quiet")
+    assert r2.returncode == 0, r2.stderr
+    assert r2.stderr == ""                                    # --quiet: no bar
+    after = {(r["pole.stiffness"], r["technique"]): r for r in read_rows(out / "sweep.csv", keys)}
+    assert set(after) == set(before)
+    redone = {k for k in after if after[k]["wall_s"] != before[k]["wall_s"]}
+    assert redone == {(2650.0, "reoptimised"), (2400.0, "kept")}
+    # warm-started from its neighbour's optimum, read back from its result directory
+    assert after[(2650.0, "reoptimised")]["start"] == "pole.stiffness=2525"
+    assert after[(2650.0, "reoptimised")]["peak_height_m"] == pytest.approx(
+        before[(2650.0, "reoptimised")]["peak_height_m"], abs=1e-6)
+
+
+def test_out_dir_rules(swept, tmp_path, capsys):
+    src, _, _ = swept
+    from vaultopt.cli import main
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "keep.txt").write_text("mine")
+    # never deletes a directory it did not write, not even with --force
+    assert main(["sweep", str(REF), "--vary", "pole.stiffness=2400:2650:3", "--out", str(other),
+                 "--force", "--quiet"]) == 2
+    assert "not a vaultopt sweep directory" in capsys.readouterr().err
+    assert (other / "keep.txt").read_text() == "mine"
+    # another sweep in the same directory: refused without --force, nothing changed
+    mtime = (src / "sweep.csv").stat().st_mtime_ns
+    assert main(["sweep", str(REF), "--vary", "pole.stiffness=2400:2700:3", "--out", str(src),
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "holds another sweep (other values of pole.stiffness)" in err and "--force" in err
+    assert (src / "sweep.csv").stat().st_mtime_ns == mtime
+    # a typo in --vary: one line naming the key, nothing written
+    new = tmp_path / "never"
+    assert main(["sweep", str(REF), "--vary", "pole.stifness=2400:2650:3", "--out", str(new)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pole.stifness: unknown key (did you mean 'stiffness'?)" in err[0]
+    assert not new.exists()
+
+
+def test_ctrl_c_keeps_finished_points_and_rerun_completes(tmp_path):
+    out = tmp_path / "interrupted"
+    args = ["sweep", REF, "--vary", "pole.stiffness=2500:2550:2", "--technique", "reoptimise",
+            "--set", "optimisation.mesh_intervals=6", "--workers", 1, "--out", out, "--quiet"]
+    p = subprocess.Popen([sys.executable, "-m", "vaultopt", *map(str, args)], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and p.poll() is None:
+            csv_ = out / "sweep.csv"
+            if csv_.is_file() and len(csv_.read_text().splitlines()) >= 2:
+                break
+            time.sleep(0.05)
+        assert p.poll() is None, p.communicate()
+        p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err
+    rows = read_rows(out / "sweep.csv", ["pole.stiffness"])
+    assert [r["pole.stiffness"] for r in rows] == [2500.0]           # the seed, finished
+    assert vaultopt.load_result(out / rows[0]["result_dir"]).kind == "optimise"
+    assert not json.loads((out / "sweep.json").read_text())["complete"]
+    r = cli(*args)
+    assert r.returncode == 0, r.stderr
+    rows2 = read_rows(out / "sweep.csv", ["pole.stiffness"])
+    assert [r["pole.stiffness"] for r in rows2] == [2500.0, 2550.0]
+    assert rows2[0]["wall_s"] == rows[0]["wall_s"]                   # kept, not recomputed
+    assert rows2[1]["start"] == "pole.stiffness=2500"
+    assert json.loads((out / "sweep.json").read_text())["complete"]
+
+
+# ============================================================================ Dask
+def test_dask_local_cluster(tmp_path, ref):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  host="127.0.0.1", dashboard_address=None,
+                                  env={"OMP_NUM_THREADS": "1"}) as cluster:
+        t = vaultopt.sweep(set_keys(ref, {"optimisation.mesh_intervals": 6}),
+                           vary={"pole.stiffness": [2500.0, 2550.0]}, technique="both",
+                           scheduler=cluster.scheduler_address, out=tmp_path / "dask")
+    assert [(r["pole.stiffness"], r["technique"]) for r in t.rows] == [
+        (2500.0, "reoptimised"), (2500.0, "kept"), (2550.0, "reoptimised"), (2550.0, "kept")]
+    reo = t.of("reoptimised")
+    assert all(r["converged"] for r in reo)
+    assert reo[1]["start"] == "pole.stiffness=2500"          # warm start through the cluster
+    for r in t.rows:
+        assert vaultopt.load_result(tmp_path / "dask" / r["result_dir"])
+
+
+# ============================================================================ figures
+def _fake_table():
+    axes = sw.as_axes({"pole.stiffness": [2400.0, 2600.0, 2800.0], "pole.length": [4.4, 4.6]})
+    rows = []
+    for i, b in enumerate(axes[0].values):
+        for j, length in enumerate(axes[1].values):
+            ok = b < 2800.0
+            for tech in ("reoptimised", "kept"):
+                good = ok and (tech == "reoptimised" or (i, j) == (0, 0))
+                rows.append({"pole.stiffness": b, "pole.length": length, "technique": tech,
+                             "converged": good, "verified": good if tech == "reoptimised" else None,
+                             "outcome": "valid" if good else "thrown_back",
+                             "peak_height_m": 6.5 + 0.06 * i + 0.02 * j - (0.3 if tech == "kept" else 0),
+                             "peak_x_m": -0.01, "release_time_s": 0.9, "work_fraction": 0.2,
+                             "min_chord_ratio": 0.55, "max_bending_moment_Nm": 2600.0,
+                             "status": "Solve_Succeeded", "missed": "" if good else
+                             "throws the athlete back: at release the CoM moves back",
+                             "wall_s": 1.0, "result_dir": f"points/{tech}/{i}_{j}",
+                             "start": "", "attempts": 1, "iterations": 10})
+    return sw.SweepTable(axes=axes, rows=sw.sort_rows(sw.Grid(axes), rows))
+
+
+def test_height_map_and_summary(ref):
+    t = _fake_table()
+    a = figure_files(rep.sweep_figures(t, ref))
+    b = figure_files(rep.sweep_figures(t, ref))
+    assert set(a) == {"figures/height_map.png", "figures/height_map.svg"}
+    assert a == b                                               # byte-reproducible
+    md = rep.summary_md(t, ref)
+    assert "**Best pole for this athlete: B = 2600 N m², L = 4.6 m -> 6.580 m**" in md
+    assert "B in [2600, 2600], L in [4.4, 4.6]" in md
+    assert "| kept | 6 | 1 | 5 | 5 throws the athlete back |" in md
+    assert "| re-optimised | 6 | 4 | 2 | 2 throws the athlete back |" in md

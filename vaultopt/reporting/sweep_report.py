@@ -197,6 +197,8 @@ def height_map_figure(table, base: Problem | None = None):
             ax.add_patch(Rectangle((ea[i], eb[j]), ea[i + 1] - ea[i], eb[j + 1] - eb[j],
                                    facecolor="0.85", edgecolor="0.35",
                                    hatch=HATCHES[k % len(HATCHES)], lw=0.0))
+        gx, gy = np.meshgrid(va, vb)
+        ax.plot(gx.ravel(), gy.ravel(), ls="none", marker=".", ms=2.5, color="k", alpha=0.6)
         if best is not None and t == best["technique"]:
             ax.plot([best[ka]], [best[kb]], ls="none", marker="*", ms=15, color="#ffbf00",
                     mec="k", mew=0.6, zorder=5)

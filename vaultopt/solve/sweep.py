@@ -108,6 +108,8 @@ def parse_range(text: str, key: str = "") -> tuple:
             if len(parts) != 3:
                 raise ValueError
             a, b, n = float(parts[0]), float(parts[1]), parts[2].strip()
+            if not (math.isfinite(a) and math.isfinite(b)):
+                raise SweepError(f"{where}{text}: the values must be finite numbers")
             if not n.isdigit():
                 raise SweepError(f"{where}{text}: N must be a whole number >= 1 (got {n!r})")
             n = int(n)
@@ -115,7 +117,8 @@ def parse_range(text: str, key: str = "") -> tuple:
                 raise SweepError(f"{where}{text}: N must be >= 1 (got {n})")
             if n == 1 and a != b:
                 raise SweepError(f"{where}{text}: one value (N = 1) needs START = STOP")
-            vals = tuple(np.linspace(a, b, n).tolist())
+            # rounded to 12 digits: 4.55, not linspace's 4.550000000000001
+            vals = tuple(float(f"{v:.12g}") for v in np.linspace(a, b, n))
         else:
             vals = tuple(float(v) for v in text.split(","))
     except ValueError as exc:
