@@ -284,12 +284,15 @@ def test_ctrl_c_keeps_finished_points_and_rerun_completes(tmp_path):
             time.sleep(0.05)
         assert p.poll() is None, p.communicate()
         p.send_signal(signal.SIGINT)
+        t0 = time.perf_counter()
         _, err = p.communicate(timeout=60)
+        stopped_in = time.perf_counter() - t0
     finally:
         if p.poll() is None:
             p.kill()
     assert p.returncode == 130, err
     assert "interrupted" in err and "Traceback" not in err
+    assert stopped_in < 15.0          # stopped, not waiting for the running point (~2-5 s)
     rows = read_rows(out / "sweep.csv", ["pole.stiffness"])
     assert [r["pole.stiffness"] for r in rows] == [2500.0]           # the seed, finished
     assert vaultopt.load_result(out / rows[0]["result_dir"]).kind == "optimise"
@@ -301,6 +304,28 @@ def test_ctrl_c_keeps_finished_points_and_rerun_completes(tmp_path):
     assert rows2[0]["wall_s"] == rows[0]["wall_s"]                   # kept, not recomputed
     assert rows2[1]["start"] == "pole.stiffness=2500"
     assert json.loads((out / "sweep.json").read_text())["complete"]
+
+
+def test_interrupt_stops_running_points(ref):
+    """Closing the local engine on an interrupt terminates a point that is running (a mesh of 40
+    intervals: well over 5 s), it does not wait for it."""
+    p = set_keys(ref, {"optimisation.mesh_intervals": 40})
+    env = os.environ.get("OMP_NUM_THREADS")
+    eng = sw.open_engine(workers=1)
+    assert os.environ["OMP_NUM_THREADS"] == "1"                # what the workers inherit
+    fut = eng.submit(sw.Task("reoptimised", (0,), p.to_dict(), p.path, [(sw.OWN_GUESS, None)]))
+    deadline = time.time() + 60
+    while not fut.running() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)
+    procs = list(eng.ex._processes.values())
+    assert procs and not fut.done()
+    t0 = time.perf_counter()
+    eng.close(cancel=True)
+    assert time.perf_counter() - t0 < 5.0
+    assert all(pr.exitcode is not None for pr in procs)       # the worker is gone
+    assert not fut.done() or fut.exception() is not None       # and its point never finished
+    assert os.environ.get("OMP_NUM_THREADS") == env            # this process's as before
 
 
 # ============================================================================ Dask

@@ -308,7 +308,9 @@ def _better_failure(a: OptimiseResult, b: OptimiseResult) -> bool:
 
 
 @dataclass
-class _Task:
+class Task:
+    """One point to solve in a worker (picklable: no CasADi object)."""
+
     technique: str
     idx: tuple
     problem: dict            # the point's problem as a TOML-shaped dict (picklable)
@@ -316,7 +318,7 @@ class _Task:
     starts: list             # [(label, init or None)]
 
 
-def _work(task: _Task) -> PointResult:
+def _work(task: Task) -> PointResult:
     """Run one task in a worker: build the problem, solve, never raise."""
     t0 = time.perf_counter()
     try:
@@ -541,16 +543,20 @@ class _Local:
     def close(self, cancel=False):
         try:
             if cancel:
-                self.ex.shutdown(wait=False, cancel_futures=True)
-                # a running point cannot be cancelled: stop its process
-                # (Python >= 3.14 has ProcessPoolExecutor.terminate_workers for this)
+                # a running point cannot be cancelled: stop its process. Python >= 3.14 has
+                # ProcessPoolExecutor.terminate_workers; before, the processes are taken
+                # before shutdown (which forgets them) and terminated
                 stop = getattr(self.ex, "terminate_workers", None)
                 if stop is not None:
                     stop()
                 else:
-                    for p in list((getattr(self.ex, "_processes", None) or {}).values()):
+                    procs = list((getattr(self.ex, "_processes", None) or {}).values())
+                    self.ex.shutdown(wait=False, cancel_futures=True)
+                    for p in procs:
                         p.terminate()
-            self.ex.shutdown(wait=True)
+                    for p in procs:
+                        p.join(5.0)
+            self.ex.shutdown(wait=True, cancel_futures=cancel)
         finally:
             self._env.__exit__(None, None, None)
 
@@ -680,10 +686,10 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
             if t == "reoptimised"}
 
     def init_of(idx):
-        if idx in inits:
-            return inits[idx]
-        d = done.get(("reoptimised", idx))
-        return d.init() if d is not None and d.init is not None else None
+        if idx not in inits:      # a point finished earlier: read its optimum once
+            d = done.get(("reoptimised", idx))
+            inits[idx] = d.init() if d is not None and d.init is not None else None
+        return inits[idx]
 
     def starts_for(idx):
         out = []
@@ -715,7 +721,7 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
             for k in [k for k in todo if ready(*k)]:
                 todo.remove(k)
                 t, idx = k
-                task = _Task(t, idx, problems[idx].to_dict(), problems[idx].path,
+                task = Task(t, idx, problems[idx].to_dict(), problems[idx].path,
                              starts_for(idx) if t == "reoptimised" else [])
                 pending[eng.submit(task)] = k
             if not pending:    # nothing ready and nothing running: cannot happen
@@ -760,7 +766,7 @@ def check_vary(base: Problem, vary) -> Grid:
     return grid
 
 
-__all__ = ["Axis", "Grid", "Done", "PointResult", "SweepTable", "SweepError", "COLUMNS",
+__all__ = ["Axis", "Grid", "Done", "PointResult", "Task", "SweepTable", "SweepError", "COLUMNS",
            "TECHNIQUES", "TECHNIQUE_CHOICES", "OWN_GUESS", "parse_vary", "parse_range",
            "as_axes", "point_problems", "solve_point", "make_row", "feasible", "run",
            "check_vary", "default_workers", "open_engine", "work_fraction", "point_index", "sort_rows"]
