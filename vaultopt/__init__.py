@@ -17,6 +17,7 @@ The Python API (``docs/api.md``; ``dir(vaultopt)`` lists it)::
     cmp = vaultopt.compare(["out/reijne2016", "out/reijne2016-handtuned"])
     print(cmp.text)
     vaultopt.export("out/reijne2016", "out/reijne2016-export")   # coach CSV, report, figures
+    table = vaultopt.sweep(problem, vary={"pole.stiffness": "2400:2650:3"})   # docs/sweeps.md
 """
 from __future__ import annotations
 
@@ -30,20 +31,25 @@ from vaultopt._version import __version__
 from vaultopt.model.pole import PoleProperties
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem import Problem, ProblemError, load_problem, problem_from_dict
+from vaultopt.problem.keys import get_key, set_keys
 from vaultopt.reporting import compare as reporting_compare
 from vaultopt.reporting import export as reporting_export
 from vaultopt.reporting.runs import Run, load_runs
+from vaultopt.reporting.sweep_report import sweep
 from vaultopt.results import (Result, ResultError, check_out_dir, init_from_result, input_files,
                               load_result, replay, write_optimisation, write_simulation)
 from vaultopt.solve import optimise as solve_optimise
 from vaultopt.solve.optimise import OptimiseResult
+from vaultopt.results.sweep_store import load_sweep
 from vaultopt.solve.simulate import SimResult
+from vaultopt.solve.sweep import SweepTable
 from vaultopt.solve.workflows import simulate_problem
 
 __all__ = ["__version__", "load_problem", "problem_from_dict", "simulate", "optimise", "replay",
            "write_simulation", "write_optimisation", "load_result", "compare", "export",
            "Problem", "TorqueProfile", "PoleProperties", "SimResult", "OptimiseResult",
-           "Result", "Comparison", "Run", "ProblemError", "ResultError"]
+           "Result", "Comparison", "Run", "ProblemError", "ResultError",
+           "sweep", "SweepTable", "load_sweep", "get_key", "set_keys"]
 
 
 def __dir__():

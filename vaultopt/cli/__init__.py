@@ -1,4 +1,4 @@
-"""Command line: ``vaultopt simulate | pole | optimise | compare | export``.
+"""Command line: ``vaultopt simulate | pole | optimise | compare | export | sweep``.
 
 Parsing and printing only; the work is in the layers below. Errors in the user's input end with
 one line on stderr naming the file, the key and the problem, exit status 2, and nothing written.
@@ -20,6 +20,7 @@ from vaultopt.cli import optimise as cli_optimise
 from vaultopt.cli import pole_curves as cli_pole_curves
 from vaultopt.cli import report as cli_report
 from vaultopt.cli import simulate as cli_simulate
+from vaultopt.cli import sweep as cli_sweep
 from vaultopt.cli.errors import UserError
 from vaultopt.problem.validate import ProblemError
 from vaultopt.results.store import ResultError, abandon_writes, written
@@ -31,6 +32,7 @@ EXAMPLES = {
     "compare": "example:\n  vaultopt compare results/reijne2016 results/reijne2016-handtuned --out results/compare",
     "export": "example:\n  vaultopt export results/reijne2016 --rate 100",
     "pole-curves": "example:\n  vaultopt pole-curves --stiffness 2522 --length 4.57 --out results/reijne2016-pole-curves",
+    "sweep": cli_sweep.EXAMPLE,
 }
 
 
@@ -47,7 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
         return sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES[name],
                               formatter_class=argparse.RawDescriptionHelpFormatter)
 
-    for module in (cli_simulate, cli_optimise, cli_report, cli_pole_curves):  # each command in its module
+    for module in (cli_simulate, cli_optimise, cli_report, cli_pole_curves, cli_sweep):
+        # each command in its module
         module.register(add)
     return p
 
