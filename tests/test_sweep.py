@@ -42,7 +42,7 @@ def test_get_and_set_numeric_keys(ref):
     assert get_key(ref, "pole.stiffness") == 2522.0
     assert get_key(ref, "athlete.segments[1].mass") == 50.0
     assert get_key(ref, "limits.work_fraction_max") == 0.2
-    assert get_key(ref, "optimisation.max_iter") == 3000
+    assert get_key(ref, "optimisation.max_iter") == 500
     assert get_key(ref, "pole.axial_stiffness") is None         # optional, not set
     p = set_keys(ref, {"pole.stiffness": 2600, "athlete.segments[1].mass": 55.0,
                        "limits.work_fraction_max": 0.25, "optimisation.max_iter": 50.0,
@@ -150,15 +150,17 @@ def test_infeasible_points_are_rows_with_reasons(ref):
                                             "vertical", "below ground", "pull on the box"))
     assert t.best() is None
 
-    # mesh 6: half the cost of the default 12, and the reference optimum still verifies on it
-    base = set_keys(ref, {"optimisation.max_refinements": 0, "optimisation.mesh_intervals": 6})
-    t = sw.run(base, {"optimisation.max_iter": [3000, 1]}, technique="reoptimise", workers=0)
+    # the default mesh 12, no refinement: the reference optimum verifies on it (every limit at
+    # every instant of its re-simulation; on mesh 6 it no longer does)
+    base = set_keys(ref, {"optimisation.max_refinements": 0})
+    # the walk starts from the value nearest the problem's own (max_iter 500, the default)
+    t = sw.run(base, {"optimisation.max_iter": [500, 1]}, technique="reoptimise", workers=0)
     good, bad = t.rows
     assert good["converged"] and good["verified"] and good["start"] == sw.OWN_GUESS
     assert bad["converged"] is False and bad["attempts"] == 2       # neighbour, own guess
-    assert "did not converge" in bad["missed"] or "no vault meets" in bad["missed"]
+    assert bad["missed"].startswith("no valid vault")
     assert not sw.feasible(bad) and rep.reason_of(bad)
-    assert t.best()["optimisation.max_iter"] == 3000
+    assert t.best()["optimisation.max_iter"] == 500
 
 
 # ============================================================================ the CLI sweep
