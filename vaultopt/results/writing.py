@@ -223,9 +223,12 @@ def write_optimisation(problem: Problem, res, out_dir, force=False, argv=None, i
              "problem.toml": _problem_text(problem),
              "optimal_problem.toml": optimal_problem_toml(problem, res),
              ENVELOPE_FILE: store.csv_text(envelope_columns(res.sim.columns, res.pole))}
+    if getattr(res, "solver_log", ""):   # what Ipopt and IDAS printed (never the terminal)
+        files["solver.log"] = res.solver_log
+    solver = {k: v for k, v in res.stats.items() if k != "history"}
     return store.write_result_dir(out_dir, files, force=force, kind="optimise", argv=argv,
-                                  inputs=[*problem.input_files, *inputs], extra_meta={"solver": {k: v for k, v in res.stats.items()
-                                                         if k != "history"}})
+                                  inputs=[*problem.input_files, *inputs],
+                                  extra_meta={"solver": solver})
 
 
 def input_files(paths) -> list[str]:
