@@ -15,8 +15,7 @@ from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem import load_problem, problem_from_dict
 from vaultopt.problem.tables import LIMITS, limit_keys
 from vaultopt.solve import workflows as wf
-from vaultopt.solve.optimise import VERIFY_LIMITS_REL
-from vaultopt.solve.limits_check import ABS_TOL, Violation, check_limits
+from vaultopt.solve.limits_check import ABS_TOL, VERIFY_REL, Violation, check_limits
 from vaultopt.solve.simulate import SimResult
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -214,7 +213,7 @@ def test_shipped_result_holds_its_limits_at_take_off(shipped, name):
 @pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_result_holds_every_limit_at_every_instant(shipped, name):
     """Every limit of the problem at every output sample of the re-simulated shipped optimum,
-    within the verification's stated tolerance (1 % of the bound: optimise.VERIFY_LIMITS_REL;
+    within the verification's stated tolerance (1 % of the bound: limits_check.VERIFY_REL;
     the NLP imposes its limits at the mesh and collocation points)."""
     prob, sim, _ = shipped[name]
-    assert [v.words for v in check_limits(prob, sim, rel=VERIFY_LIMITS_REL)] == []
+    assert [v.words for v in check_limits(prob, sim, rel=VERIFY_REL)] == []

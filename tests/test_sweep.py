@@ -5,7 +5,6 @@ One re-optimised point of the reference problem takes ~2 s; the tests keep to a 
 run the expensive sweep once per module.
 """
 import json
-import math
 import os
 import shutil
 import signal

@@ -30,7 +30,7 @@ from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
 from vaultopt.reporting.text import dominant_sense, num, senses, torque_words
-from vaultopt.solve.limits_check import check_limits
+from vaultopt.solve.limits_check import VERIFY_REL, check_limits
 from vaultopt.solve.workflows import simulate_problem
 
 COACH_JOINT = {1: "wrists (turning the pole top)", 2: "shoulders (angle between arms and body)"}
@@ -136,7 +136,8 @@ def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | N
         px = s.summary.get("peak_x_m") if s.released else None
         return dict(peak_height_m=float(h) if s.released else None, outcome=s.outcome,
                     reason=s.reason, release_time_s=float(s.release_time), peak_x_m=px,
-                    limits_broken=[v.words for v in check_limits(run.problem, s, torques=p)])
+                    limits_broken=[v.words for v in check_limits(run.problem, s, torques=p,
+                                                                    rel=VERIFY_REL)])
 
     nominal = sim(prof)
     nominal["stated_peak_height_m"] = run.peak_height_m

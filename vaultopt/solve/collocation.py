@@ -43,10 +43,11 @@ from vaultopt.model.takeoff import arms_x_for_length, speed_angle, velocity
 from vaultopt.model.vault import VaultModel
 from vaultopt.problem.tables import limit_words
 from vaultopt.problem.types import Limits, Optimisation
+
 BAR_MARGIN = 0.01  #: m, the optimum's peak is kept this far inside the bar zone
 #: How far inside its bound the NLP keeps a limit, so that the re-simulated vault -- which leaves
 #: the collocation polynomial between its points -- keeps it at every instant within the
-#: verification's tolerance (optimise.VERIFY_LIMITS_REL, 1 %; solve/limits_check.py). Measured
+#: verification's tolerance (limits_check.VERIFY_REL, 1 %). Measured
 #: without margins on the reference optima (mesh 12): torque-velocity exceeded by up to 4.2 N m
 #: (2 % of its speed-dependent bound), rates by 0.2 %, release angles by 1.9e-4 rad, work by
 #: 0.035 % of the take-off energy; only the first needs a margin (docs/optimisation.md).

@@ -56,6 +56,12 @@ from vaultopt.solve import workflows as wf
 
 #: relative tolerance of every check
 REL_TOL = 1e-6
+#: the stated tolerance of a verified optimum: a limit exceeded between the collocation points by
+#: at most this fraction of its bound (plus ABS_TOL) is held (solve/optimise.py verification, the
+#: report's robustness table; docs/optimisation.md). The NLP imposes its limits at its points;
+#: measured excursions of the re-simulated optima between them: up to 1.2e-3 of the bound once
+#: the torque-velocity limit has its margin (collocation.LIMIT_MARGINS).
+VERIFY_REL = 1e-2
 #: absolute tolerance per unit (see the module docstring)
 ABS_TOL = {"N m": 1e-6, "N m/s": 1e-6, "rad/s": 1e-6, "rad": 1e-6, "N": 1e-6, "m": 1e-6,
            "": 1e-5}

@@ -40,7 +40,7 @@ from vaultopt.model.vault import POLE_NAMES
 from vaultopt.problem.types import Problem
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.collocation import ELASTIC_WEIGHTS, Spec, Transcription
-from vaultopt.solve.limits_check import check_limits
+from vaultopt.solve.limits_check import VERIFY_REL, check_limits
 from vaultopt.solve.simulate import OUTCOMES, SimResult
 
 log = logging.getLogger(__name__)
@@ -439,16 +439,9 @@ def _verified(diff, sim: SimResult, success: bool, tol: float) -> bool:
     return sim.outcome == "valid" if success else sim.outcome != "no_release"
 
 
-#: relative tolerance of the every-instant limit check of a verified optimum (limits_check): a
-#: limit exceeded between the collocation points by at most this fraction of its bound (plus
-#: limits_check.ABS_TOL) is held. The NLP's margins (collocation.LIMIT_MARGINS) keep the
-#: measured excursions inside the bounds; this covers what they do not (measured up to 1.2e-3).
-VERIFY_LIMITS_REL = 1e-2
-
-
 def _broken_limits(problem: Problem, attempt: _Attempt) -> list:
     """The limits the re-simulated vault of an attempt breaks at any instant (limits_check)."""
-    return check_limits(problem, attempt.sim, torques=attempt.prof, rel=VERIFY_LIMITS_REL)
+    return check_limits(problem, attempt.sim, torques=attempt.prof, rel=VERIFY_REL)
 
 
 def _check_release_chord(sim: SimResult, ratio: float, tol: float = 1e-3) -> None:
