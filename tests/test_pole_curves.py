@@ -302,7 +302,8 @@ def test_figures_render_and_are_reproducible(chord_curves, bending_curves, refer
     assert "δ/L" in figs[0].axes[1].get_xlabel() and "(rad)" in figs[1].axes[0].get_xlabel()
     assert "(m)" in figs[2].axes[1].get_xlabel()
     text = pf.envelope_section_html(reference_vault, figs[2])
-    assert "data:image/png;base64," in text and "2602 N m" in text
+    largest = reference_vault.summary["max_bending_moment_Nm"]    # the vault's own number
+    assert "data:image/png;base64," in text and f"{largest:.0f} N m" in text
 
 
 def test_cli_pole_curves(tmp_path, capsys):
