@@ -202,7 +202,8 @@ def test_cli_sweep_both(swept, ref):
                                          "pole.stiffness=2525"]
     for a, b in zip(reo, t.of("kept")):       # re-optimising never loses height
         assert a["peak_height_m"] >= b["peak_height_m"] - 1e-3
-    assert 0.19 < reo[1]["work_fraction"] < 0.21
+    # the share of the take-off energy above ground, within the 20 % limit (its stated 1 %)
+    assert 0.19 < reo[1]["work_fraction"] <= 0.20 * 1.01
     js = json.loads((out / "sweep.json").read_text())
     assert js["complete"] and js["best"]["peak_height_m"] == max(r["peak_height_m"] for r in reo)
     assert js["counts"]["reoptimised"]["points"] == 3

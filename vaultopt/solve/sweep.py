@@ -45,7 +45,6 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from vaultopt.model.constants import G, GROUND_Y
 from vaultopt.problem.keys import get_key, set_keys
 from vaultopt.problem.parse import problem_from_dict
 from vaultopt.problem.types import Problem
@@ -353,7 +352,7 @@ def work_fraction(problem: Problem, summary: dict) -> float:
     """Total positive joint work as a fraction of the take-off energy above ground (the
     quantity of ``limits.work_fraction_max``)."""
     W = sum(_f(summary.get(f"W{k}_pos_J")) for k in range(1, problem.n_joints + 1))
-    E0 = _f(summary.get("energy_takeoff_J")) - problem.athlete.mass * G * GROUND_Y
+    E0 = _f(summary.get("energy_takeoff_J"))   # above ground (simulate.summarise)
     return W / E0 if E0 > 0 else float("nan")
 
 
