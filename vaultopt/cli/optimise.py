@@ -98,7 +98,8 @@ def summary_lines(prob, res) -> list:
         nq = len(res.x0) // 2
         sp, an = speed_angle(res.x0[nq], res.x0[nq + 1])
         lines.append(f"{what or 'chosen '}take-off: speed {sp:.2f} m/s, angle {an:.3f} rad")
-    lines.append(f"solver: {st['iterations']} iterations in {len(st.get('solves', []))} solves, "
+    n = len(st.get("solves", []))
+    lines.append(f"solver: {st['iterations']} iterations in {n} solve{'' if n == 1 else 's'}, "
                  f"{st['wall_time_s']:.1f} s, mesh {st['mesh_intervals']} x {st['degree']}")
     if res.message:
         lines.append(f"note: {res.message}")
