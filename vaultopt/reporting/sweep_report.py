@@ -163,7 +163,7 @@ def height_map_figure(table, base: Problem | None = None):
     ka, kb = table.axes[ia].key, table.axes[ib].key
     va, vb = table.axes[ia].values, table.axes[ib].values
     techs = [t for t in table.techniques if table.of(t)]
-    fig = new_figure(5.2 * len(techs) + 0.8, 4.6)
+    fig = new_figure(5.2 * len(techs) + 1.3, 5.0)
     axes = np.atleast_1d(fig.subplots(1, len(techs), squeeze=False)).ravel()
     reasons = _reasons(table)
     H = {}
@@ -210,13 +210,15 @@ def height_map_figure(table, base: Problem | None = None):
         ax.grid(False)
     fig.colorbar(mesh, ax=list(axes), label="peak CoM height above ground (m)")
     handles = [Patch(facecolor="0.85", edgecolor="0.35", hatch=HATCHES[k % len(HATCHES)],
-                     label=f"infeasible: {why}") for k, why in enumerate(reasons)]
+                     label=why) for k, why in enumerate(reasons)]
     if best is not None:
         handles.append(Line2D([], [], ls="none", marker="*", ms=12, color="#ffbf00", mec="k",
                               mew=0.6, label=f"best: {best['peak_height_m']:.3f} m"))
     if handles:
-        fig.legend(handles=handles, loc="outside lower center", ncols=min(3, len(handles)),
-                   frameon=False)
+        fig.legend(handles=handles, loc="outside lower center", frameon=False,
+                   ncols=min(2 if len(techs) == 1 else 3, len(handles)),
+                   title="shaded: not a valid vault, because" if reasons else None,
+                   title_fontsize=8)
     fig.suptitle("Peak CoM height over the grid (white contours every 5 cm)")
     return fig
 
