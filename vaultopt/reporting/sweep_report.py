@@ -276,6 +276,12 @@ def summary_md(table, base: Problem, files=()) -> str:
                  f"re-simulated; peak at x = {best['peak_x_m']:+.3f} m, release at "
                  f"{best['release_time_s']:.3f} s, work {best['work_fraction']:.1%} of the "
                  f"take-off energy; `{best['result_dir']}`).")
+        edge = [key_label(a.key, base)[0] for a in table.axes
+                if len(a.values) > 1 and best[a.key] in (a.values[0], a.values[-1])]
+        if edge:
+            L.append("")
+            L.append(f"The best point lies on the edge of the grid in {', '.join(edge)}: the "
+                     "optimum may lie beyond it.")
         rows, ranges = near_best(table)
         rng = ", ".join(f"{key_label(k, base)[0]} in [{_fmt(lo)}, {_fmt(hi)}]"
                         for k, (lo, hi) in ranges.items())
@@ -362,9 +368,12 @@ def _slope(table, key) -> str:
     vals = np.array(table.axes[varied_axes(table)[0]].values)
     step = float(np.median(np.abs(np.diff(vals))))
     sym, unit, _ = key_label(key)
+    fit = f"(a straight line through the {len(rows)} valid points)"
+    if key == "takeoff.vx":     # the athlete runs towards -x: more speed is a more negative vx
+        return (f"Re-optimised, {_fmt(step)} m/s more speed (vx {_fmt(step)} m/s more "
+                f"negative) is worth {-k * step:+.3f} m {fit}.")
     return (f"Re-optimised, the height changes by {k * step:+.3f} m per step of {_fmt(step)}"
-            f"{' ' + unit if unit else ''} in {sym} (straight line through the {len(rows)} "
-            "valid points).")
+            f"{' ' + unit if unit else ''} in {sym} {fit}.")
 
 
 def sweep_json(table, base: Problem, extra=None) -> dict:
