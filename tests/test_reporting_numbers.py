@@ -289,3 +289,18 @@ def test_report_states_the_pole_energy_at_takeoff(alt):
     assert (f"it stores {E_pole:.0f} J, {E_pole / E0 * 100:.0f} % of the take-off energy "
             f"({E0:.0f} J above the ground)") in html
     assert "already planted and bent (chord 0.935 of its length)" in html
+
+
+def test_what_the_model_leaves_out_matches_the_run():
+    """The report's list of simplifications says what this run did not model: the plant loss
+    when the problem has one, and the frozen-posture flight when the run has a bar clearance
+    (the report's "Over the bar" section), for a two-segment athlete too."""
+    problem = load_problem(ROOT / "problems" / "reijne2016.toml")
+    plain = rn.run_from_problem(problem, label="hand")
+    items = rp.simplifications(plain)
+    assert items[0].startswith("No energy is lost")
+    assert plain.summary.get("bar_clearance"), "a released vault has a bar clearance"
+    assert "posture frozen" in items[3] and "only the centre of mass" not in items[3]
+    lossy = replace(problem, takeoff=replace(problem.takeoff, energy_loss=0.1))
+    items = rp.simplifications(rn.run_from_problem(lossy, label="lossy"))
+    assert "The plant takes 10 %" in items[0] and "No energy is lost" not in items[0]

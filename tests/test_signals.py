@@ -56,6 +56,20 @@ def interrupt(args, sig, delay, cwd, ready=True):
     try:
         if ready:
             assert p.stderr.readline() == "ready\n"
+        else:
+            # Between fork and exec the child still has pytest's signal handlers: a signal sent
+            # then is caught by a copy of pytest and lost at exec. Wait until the child runs
+            # the new program (its command line is ours) before the signal.
+            cmdline = Path(f"/proc/{p.pid}/cmdline")
+            want = "\0".join(cmd[1:]).encode()
+            t_wait = time.monotonic()
+            while time.monotonic() - t_wait < 10:
+                try:
+                    if want in cmdline.read_bytes():
+                        break
+                except OSError:
+                    break
+                time.sleep(0.001)
         time.sleep(delay)
         assert p.poll() is None, "the command ended before the signal"
         t0 = time.monotonic()

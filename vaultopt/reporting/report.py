@@ -567,17 +567,24 @@ def clearance_html(run: Run) -> list[str]:
 def simplifications(run: Run) -> list[str]:
     """The model's simplifications in plain words, for this run's athlete."""
     segs = run.segments
-    if len(segs) <= 2:
-        return SIMPLIFICATIONS
-    names = ", ".join(s.name for s in segs)
     out = list(SIMPLIFICATIONS)
+    loss = getattr(getattr(run.problem, "takeoff", None), "energy_loss", 0.0) or 0.0
+    if loss:                                         # [takeoff] energy_loss: the plant loses some
+        out[0] = (f"The plant takes {100 * loss:.0f} % of the kinetic energy (as the problem "
+                  "file says); no energy is lost in the pole itself or in the athlete's joints, "
+                  "so predicted heights are still somewhat optimistic.")
+    bc = run.summary.get("bar_clearance") if isinstance(run.summary, dict) else None
+    if bc and bc.get("points"):                      # the report's "Over the bar" section
+        out[3] = ("After release the body is followed with its posture frozen (centre of mass in "
+                  "free flight, the whole body turning at a constant rate): the bar each body "
+                  "point clears is given for that posture; the athlete's own movements over the "
+                  "bar are not modelled.")
+    if len(segs) <= 2:
+        return out
+    names = ", ".join(s.name for s in segs)
     out[1] = (f"The athlete is {len(segs)} rigid parts ({names}): both arms straight as one part, "
               "both legs as one; the head rides on the trunk; the feet are pointed in line with "
               "the shanks. No elbow, ankle or spine bending, no turn about the body's long axis.")
-    out[3] = ("After release the body is followed with its posture frozen (centre of mass in free "
-              "flight, the whole body turning at a constant rate): the bar each body point clears "
-              "is given for that posture; the athlete's own movements over the bar are not "
-              "modelled.")
     out[4] = ("The athlete's effort is one torque per joint (" + ", ".join(run.joint_names)
               + "). Hip: \"flexing the hip\" (legs towards the chest) or \"extending the hip\"; "
               "knee: \"extending\" or \"flexing the knee\". " + SIMPLIFICATIONS[4].split(". ", 1)[1])
