@@ -412,3 +412,33 @@ def test_takeoff_energy_is_measured_above_ground(ref):
     assert s["efficiency_ratio"] == pytest.approx(
         70 * 9.81 * s["peak_height_m"] / (s["energy_takeoff_J"] + W))
     assert s["energy_balance_max_abs_J"] < 1e-4
+
+
+def test_no_raw_integrator_messages_on_stderr(capfd):
+    """A vault whose integrator calls fail (a shoulder torque ten times the athlete's, so IDAS
+    stops with 'the corrector convergence failed' and the simulator splits and retries) prints
+    nothing of SUNDIALS's own to stderr: the simulator says in words how the vault ended."""
+    problem = load_problem(REF)
+    tq = problem.torques
+    wild = PiecewiseLinear(tq.time, np.column_stack([tq.M[:, 0], 10.0 * tq.M[:, 1]]))
+    capfd.readouterr()
+    res = wf.simulate_problem(problem, torques=wild)
+    err = capfd.readouterr().err
+    assert res.outcome, res.outcome
+    assert "corrector" not in err and "At t =" not in err, err
+
+
+def test_native_stderr_captures_and_restores(capfd):
+    """What C code writes to file descriptor 2 inside the block is captured (nested blocks
+    share it) and the descriptor is restored afterwards."""
+    import os
+    import sys
+    from vaultopt._runtime import native_stderr
+    with native_stderr() as outer:
+        os.write(2, b"one\n")
+        with native_stderr() as inner:
+            os.write(2, b"two\n")
+            print("three", file=sys.stderr)   # CasADi's error stream goes through sys.stderr
+    os.write(2, b"after\n")
+    assert outer.text == "one\ntwo\nthree\n" and inner.text == "two\nthree\n"
+    assert capfd.readouterr().err == "after\n"

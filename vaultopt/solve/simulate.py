@@ -27,11 +27,13 @@ one (``SimResult.set_outcome``).
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
+from vaultopt._runtime import native_stderr
 from vaultopt.model.constants import BAR_ZONE, G, GROUND_Y
 from vaultopt.model.flight import (bar_clearance, body_point_names, decathlon_points, flight,
                                    release_function)
@@ -256,10 +258,16 @@ class Simulator:
     def _integrate(self, x, z, ta, h, prof, par, n_out):
         """One integrator call over [ta, ta + h]; returns (t, X, Z, Q) at n_out points or None."""
         n_out = self._n_out(n_out)
+        f = self._integrator(n_out)
         try:
-            res = self._integrator(n_out)(x0=x, z0=z, p=self._p(ta, h, prof, par))
+            # a failed call is split and retried, or ends the vault with a reason in words:
+            # IDAS's own messages on stderr would only confuse (kept when the call succeeds)
+            with native_stderr() as cap:
+                res = f(x0=x, z0=z, p=self._p(ta, h, prof, par))
         except RuntimeError:
             return None
+        if cap.text:
+            sys.stderr.write(cap.text)
         tg = ta + h * np.linspace(0.0, 1.0, n_out + 1)[1:]
         return tg, np.asarray(res["xf"]), np.asarray(res["zf"]), np.asarray(res["qf"])
 
