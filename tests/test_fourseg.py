@@ -25,9 +25,8 @@ from vaultopt.model.flight import (bar_clearance, body_point_names, frozen_point
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.model.vault import VaultModel
 from vaultopt.problem import load_problem, problem_from_dict
-from vaultopt.problem.types import Simulation
 from vaultopt.problem.validate import ProblemError
-from vaultopt.solve.simulate import Simulator
+from vaultopt.solve import workflows as wf
 
 ROOT = Path(__file__).resolve().parents[1]
 FOUR = ROOT / "problems" / "reijne2016-4seg.toml"
@@ -206,12 +205,13 @@ def test_bar_clearance_against_brute_force_sampling():
 # -------------------------------------------------------------------- energy balance
 def test_four_segment_energy_balance():
     """kinetic + potential + pole strain - the four joints' work stays at its take-off value
-    within 1e-6 J over a four-segment vault with torques at every joint (IDAS at 1e-12)."""
+    within 1e-6 J over a four-segment vault with torques at every joint, at the shipped
+    problem's own simulation settings (IDAS at 1e-12, its [simulation]; measured 1.6e-7 J)."""
     p = load_problem(FOUR)
-    m = VaultModel(p.athlete.segments)
+    assert (p.simulation.rtol, p.simulation.atol) == (1e-12, 1e-12)
     prof = TorqueProfile([0, 0.3, 0.6, 0.9], [[0, 0, 0, 0], [150, 150, 40, 30],
                                               [-50, 250, -60, 40], [0, 150, 20, -20]])
-    r = Simulator(m, rtol=1e-12, atol=1e-12).run(p.pole, p.takeoff_state, prof, Simulation())
+    r = wf.simulate_problem(p, torques=prof)
     c = r.columns
     W = sum(c[f"W{k}_J"] for k in range(1, 5))
     assert min(float(np.max(np.abs(c[f"W{k}_J"]))) for k in range(1, 5)) > 5.0
