@@ -238,8 +238,9 @@ def test_shipped_result_holds_its_limits_at_take_off(shipped, name):
 
 #: shipped optima the optimiser itself reports as not verified (solution.json verified: false),
 #: with the reason; the test still runs and must fail for them (strict)
-NOT_VERIFIED = {"reijne2016-4seg": "the four-segment thesis optimum breaks hip, knee and wrist "
-                "limits in its last 40 ms (the legs whip open at release; docs/benchmarks.md)"}
+#: (empty: reijne2016-4seg, which broke hip, knee and wrist limits near release on degree 3, now
+#: verifies on degree 5; docs/benchmarks.md, "Four segments")
+NOT_VERIFIED: dict = {}
 
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.xfail(
