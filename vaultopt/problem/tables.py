@@ -149,6 +149,8 @@ OPTIMISATION = (
     S("tol", 1e-8, words="Ipopt tolerance", rng=dict(gt=0)),
     S("verify_tolerance", 0.01, "m", words="re-simulated height agreement", rng=dict(gt=0)),
     S("max_refinements", 3, kind="integer", words="mesh-refinement passes", rng=dict(ge=0)),
+    S("torque_smoothing", 1e-3, "m", words="weight of the torques' smoothness term in the "
+      "objective", rng=dict(ge=0)),
 )
 #: [pole] described as bought (docs/pole.md); converted to length / stiffness by
 #: model/pole_catalogue.py. Each is an alternative to, or a check on, pole.length / stiffness.

@@ -202,6 +202,7 @@ class Optimisation:
     tol: float = OPTIMISATION_DEFAULTS["tol"]
     verify_tolerance: float = OPTIMISATION_DEFAULTS["verify_tolerance"]
     max_refinements: int = OPTIMISATION_DEFAULTS["max_refinements"]
+    torque_smoothing: float = OPTIMISATION_DEFAULTS["torque_smoothing"]
 
 
 @dataclass(frozen=True)

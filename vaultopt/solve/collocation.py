@@ -883,7 +883,8 @@ class Transcription:
             J = OBJECTIVE_TERMS[objective](self, pts["end"])
         reg = sum(ca.sumsqr((U[i + 1, :] - U[i, :]) / self.P["M_max"].T)
                   for i in range(N))
-        reg = 1e-3 * reg / N
+        # optimisation.torque_smoothing (default 1e-3; structure, not a parameter)
+        reg = self.spec.opt.torque_smoothing * reg / N
         # tiny cost on P+ + P- removes the degenerate direction of the power split
         split = 1e-4 * ca.sum2(self.Wpos + self.Wneg) / 1000.0
         self.J = J + reg + split
