@@ -290,3 +290,20 @@ def test_bar_clearance_objective_raises_the_bar_every_point_clears():
     near = [n for n, p in bc["points"].items() if p["clearance_m"] is not None
             and p["clearance_m"] < 0.05]
     assert len(near) >= 2, bc
+
+
+def test_torque_smoothing_is_a_setting_of_the_nlp_structure():
+    """[optimisation] torque_smoothing: default 1e-3 (the weight used before it was a setting),
+    0.1 in the four-segment thesis problem, never negative, and part of the NLP's structure."""
+    from vaultopt.solve.collocation import structure_key
+    from vaultopt.solve.optimise import _spec
+    p = load_problem(FOUR)
+    assert p.optimisation.torque_smoothing == 0.1 and p.optimisation.degree == 5
+    d = p.to_dict()
+    d["optimisation"].pop("torque_smoothing")
+    base = problem_from_dict(d, str(FOUR))
+    assert base.optimisation.torque_smoothing == 1e-3
+    assert structure_key(_spec(base)) != structure_key(_spec(p))
+    d["optimisation"]["torque_smoothing"] = -0.1
+    with pytest.raises(ProblemError, match="torque_smoothing"):
+        problem_from_dict(d, str(FOUR))
