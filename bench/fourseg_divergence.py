@@ -1,7 +1,12 @@
 """Why the four-segment thesis optimum does not verify: the collocation solution against its
 re-simulation, state by state, and how strongly the four-segment vault amplifies a small error.
 
-    .venv/bin/python bench/fourseg_divergence.py [--mesh 12] [--degree 3] [--out FILE]
+    .venv/bin/python bench/fourseg_divergence.py [--mesh 12] [--degree 3] [--smoothing 1e-3]
+                                                 [--out FILE]
+
+(degree 3 and torque_smoothing 1e-3 are the defaults of vaultopt, not the problem's own degree 5
+and 0.1, which it uses since this measurement; bench/fourseg_divergence_mesh12.txt was measured
+with the problem's [simulation] at 1e-12)
 
 1. Solves problems/reijne2016-4seg.toml on one uniform mesh (no refinement) from the hand-tuned
    start, as ``vaultopt optimise`` does first, and re-simulates the optimal torques (IDAS,
@@ -41,6 +46,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--mesh", type=int, default=12)
     ap.add_argument("--degree", type=int, default=3)
+    ap.add_argument("--smoothing", type=float, default=1e-3)
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     lines = []
@@ -51,7 +57,8 @@ def main(argv=None):
 
     p = load_problem(FOUR)
     p = dataclasses.replace(p, optimisation=dataclasses.replace(
-        p.optimisation, mesh_intervals=a.mesh, degree=a.degree, max_refinements=0))
+        p.optimisation, mesh_intervals=a.mesh, degree=a.degree, max_refinements=0,
+        torque_smoothing=a.smoothing))
     run = op._Run(p, None, 900.0, None)
     sim0 = run.simulate()
     guess = (sim0.columns, p.torques, float(sim0.release_time))
