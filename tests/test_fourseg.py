@@ -25,9 +25,8 @@ from vaultopt.model.flight import (bar_clearance, body_point_names, frozen_point
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.model.vault import VaultModel
 from vaultopt.problem import load_problem, problem_from_dict
-from vaultopt.problem.types import Simulation
 from vaultopt.problem.validate import ProblemError
-from vaultopt.solve.simulate import Simulator
+from vaultopt.solve import workflows as wf
 
 ROOT = Path(__file__).resolve().parents[1]
 FOUR = ROOT / "problems" / "reijne2016-4seg.toml"
@@ -206,12 +205,13 @@ def test_bar_clearance_against_brute_force_sampling():
 # -------------------------------------------------------------------- energy balance
 def test_four_segment_energy_balance():
     """kinetic + potential + pole strain - the four joints' work stays at its take-off value
-    within 1e-6 J over a four-segment vault with torques at every joint (IDAS at 1e-12)."""
+    within 1e-6 J over a four-segment vault with torques at every joint, at the shipped
+    problem's own simulation settings (IDAS at 1e-12, its [simulation]; measured 1.6e-7 J)."""
     p = load_problem(FOUR)
-    m = VaultModel(p.athlete.segments)
+    assert (p.simulation.rtol, p.simulation.atol) == (1e-12, 1e-12)
     prof = TorqueProfile([0, 0.3, 0.6, 0.9], [[0, 0, 0, 0], [150, 150, 40, 30],
                                               [-50, 250, -60, 40], [0, 150, 20, -20]])
-    r = Simulator(m, rtol=1e-12, atol=1e-12).run(p.pole, p.takeoff_state, prof, Simulation())
+    r = wf.simulate_problem(p, torques=prof)
     c = r.columns
     W = sum(c[f"W{k}_J"] for k in range(1, 5))
     assert min(float(np.max(np.abs(c[f"W{k}_J"]))) for k in range(1, 5)) > 5.0
@@ -290,3 +290,20 @@ def test_bar_clearance_objective_raises_the_bar_every_point_clears():
     near = [n for n, p in bc["points"].items() if p["clearance_m"] is not None
             and p["clearance_m"] < 0.05]
     assert len(near) >= 2, bc
+
+
+def test_torque_smoothing_is_a_setting_of_the_nlp_structure():
+    """[optimisation] torque_smoothing: default 1e-3 (the weight used before it was a setting),
+    0.1 in the four-segment thesis problem, never negative, and part of the NLP's structure."""
+    from vaultopt.solve.collocation import structure_key
+    from vaultopt.solve.optimise import _spec
+    p = load_problem(FOUR)
+    assert p.optimisation.torque_smoothing == 0.1 and p.optimisation.degree == 5
+    d = p.to_dict()
+    d["optimisation"].pop("torque_smoothing")
+    base = problem_from_dict(d, str(FOUR))
+    assert base.optimisation.torque_smoothing == 1e-3
+    assert structure_key(_spec(base)) != structure_key(_spec(p))
+    d["optimisation"]["torque_smoothing"] = -0.1
+    with pytest.raises(ProblemError, match="torque_smoothing"):
+        problem_from_dict(d, str(FOUR))
