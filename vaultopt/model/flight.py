@@ -155,33 +155,41 @@ def bar_clearance(P, c, v, omega, names, bar_x=None, bar_zone=BAR_ZONE, samples=
     t = np.linspace(0.0, t_end, samples)
     paths = [frozen_point(P[:, i], c, v, omega, t, np.cos, np.sin) for i in range(P.shape[1])]
 
-    def over(xb):
-        hs = []
-        for i, (x, y) in enumerate(paths):
-            f = x - xb
-            idx = np.nonzero(np.sign(f[:-1]) * np.sign(f[1:]) <= 0)[0]
-            if idx.size == 0:
-                hs.append(None)
+    def over_all(xbs):
+        """Per bar position in ``xbs``, per point: its lowest height above ground where it
+        crosses x = xb (None: no crossing). The bisection of every crossing of every position
+        runs at once (numpy arrays; the same steps as one at a time)."""
+        xbs = np.asarray(xbs, float)
+        out = [[None] * P.shape[1] for _ in xbs]
+        for i, (x, _) in enumerate(paths):
+            # the sample steps [k, k+1] whose x range holds xb: x(t) - xb changes sign or is 0
+            order = np.argsort(xbs, kind="stable")
+            xs_sorted = xbs[order]
+            a, b = np.minimum(x[:-1], x[1:]), np.maximum(x[:-1], x[1:])
+            j0 = np.searchsorted(xs_sorted, a, "left")
+            j1 = np.searchsorted(xs_sorted, b, "right")
+            n = j1 - j0
+            if not n.sum():
                 continue
-            best = np.inf
-            for k in idx:
-                lo, hi = t[k], t[k + 1]
-                flo = f[k]
-                for _ in range(60):   # bisection of x(t) = xb on [lo, hi]
-                    mid = 0.5 * (lo + hi)
-                    fm = frozen_point(P[:, i], c, v, omega, mid)[0] - xb
-                    if (fm <= 0) == (flo <= 0):
-                        lo, flo = mid, fm
-                    else:
-                        hi = mid
-                best = min(best, frozen_point(P[:, i], c, v, omega, 0.5 * (lo + hi))[1])
-            hs.append(best - GROUND_Y)
-        return hs
+            k = np.repeat(np.arange(len(a)), n)
+            jb = order[np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + np.repeat(j0, n)]
+            xb = xbs[jb]
+            lo, hi, flo = t[k], t[k + 1], x[k] - xb
+            for _ in range(60):   # bisection of x(t) = xb on [lo, hi]
+                mid = 0.5 * (lo + hi)
+                fm = frozen_point(P[:, i], c, v, omega, mid, np.cos, np.sin)[0] - xb
+                same = (fm <= 0) == (flo <= 0)
+                lo, flo, hi = np.where(same, mid, lo), np.where(same, fm, flo), np.where(same, hi, mid)
+            y = frozen_point(P[:, i], c, v, omega, 0.5 * (lo + hi), np.cos, np.sin)[1]
+            best = np.full(len(xbs), np.inf)
+            np.minimum.at(best, jb, y)
+            for j in np.unique(jb):
+                out[j][i] = float(best[j]) - GROUND_Y
+        return out
 
     xs = [float(bar_x)] if bar_x is not None else list(np.linspace(bar_zone[0], bar_zone[1], 81))
     best = None
-    for xb in xs:
-        hs = over(xb)
+    for xb, hs in zip(xs, over_all(xs)):
         h = min((x for x in hs if x is not None), default=np.nan) if None not in hs else np.nan
         if best is None or (np.isfinite(h) and not (h <= best[1])):
             best = (xb, h, hs)

@@ -954,6 +954,37 @@ class Transcription:
             w[off:off + n] = arr / sc
         return w
 
+    #: the power-split blocks and the variables (P+, P-) each splits
+    POWER_SPLITS = {"power_split_mesh": ("P_pos_mesh", "P_neg_mesh"),
+                    "power_split_between": ("P_pos_between", "P_neg_between")}
+
+    def with_power_split(self, w) -> np.ndarray:
+        """w with the joint powers' positive and negative parts at the mesh and between points
+        (``_work_between``) set from w's own torques and speeds, P+ = max(P, 0), P- =
+        max(-P, 0): the power-split equations met at the start (a guess from a trajectory has
+        no values for them: 0 otherwise)."""
+        w = np.array(w, float)
+        offs = self._offsets()
+        zero = w.copy()
+        for pos, neg in self.POWER_SPLITS.values():
+            for name in (pos, neg):
+                if name in offs:
+                    off, n, _ = offs[name]
+                    zero[off:off + n] = 0.0
+        g = np.asarray(self.g_f(zero)).ravel()
+        for b in self._blocks:
+            if b.name not in self.POWER_SPLITS:
+                continue
+            pos, neg = self.POWER_SPLITS[b.name]
+            P = g[b.start:b.start + b.size] * b.scale       # W: the block is P - (P+ - P-)
+            # the block's rows run joint by joint within each point (k joints), as the variables
+            for name, part in ((pos, np.maximum(P, 0.0)), (neg, np.maximum(-P, 0.0))):
+                off, n, v = offs[name]
+                k = v["shape"][1]
+                phys = part.reshape(-1, k)                  # (points, k)
+                w[off:off + n] = phys.ravel() / self._scale_w[off:off + n]
+        return w
+
     def slacks(self, w) -> dict:
         """Elastic mode: each relaxed limit block's slack (scaled units), by block name."""
         v = np.asarray(self._slack_fn(w, self.p)).ravel()[1:]

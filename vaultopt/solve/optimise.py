@@ -118,7 +118,7 @@ def guess_from_trajectory(tr: Transcription, cols: dict, torques, T: float) -> n
         vals["speed"] = [speed]
     if "angle" in o.free:
         vals["angle"] = [angle]
-    return tr.pack(vals)
+    return tr.with_power_split(tr.pack(vals))
 
 
 @dataclass
@@ -156,6 +156,12 @@ FEASIBLE_SLACK = 1e-6
 SHRINK = 0.7
 #: share of the time left that the first solve may take: the rest is kept for a verdict
 FIRST_SOLVE_SHARE = 0.5
+#: Ipopt options of a run started from a previous solution (``optimise(init=...)``: sweep
+#: points, ``--init``): MUMPS with the QAMD ordering, measured 20 % less CPU time on six warm
+#: sweep points (less fill per factorization, iterations about the same); a cold start keeps
+#: MUMPS's automatic ordering, with which the reference optimum was established
+#: (docs/benchmarks.md, "Fast repeated solves: the second round")
+WARM_IPOPT = {"mumps_pivot_order": 6}
 #: Ipopt statuses that mean a cap stopped the solve (not an answer about the problem)
 CAP_STATUSES = {"Maximum_Iterations_Exceeded": "iterations",
                 "Maximum_WallTime_Exceeded": "time", "Maximum_CpuTime_Exceeded": "time"}
@@ -188,6 +194,7 @@ class _Run:
         self.cap = None          # "time" or "iterations" once a cap stopped a solve
         self.solves = []
         self.stderr = []
+        self.options = {}        # further Ipopt options of every solve (WARM_IPOPT)
 
     def left(self) -> float:
         return self.end - time.perf_counter()
@@ -230,7 +237,7 @@ class _Run:
         deadline = time.perf_counter() + share * max(self.left(), 0.0)
         with self.quiet():
             out = _call(tr.solve, w0, progress=self.progress, max_iter=self.max_iter,
-                        tol=self.tol, deadline=deadline)
+                        tol=self.tol, deadline=deadline, options=self.options)
         cap = CAP_STATUSES.get(out["status"])
         if cap and not out["success"] and self.cap != "time":
             self.cap = cap     # the time limit, once hit, is what stopped the run
@@ -536,6 +543,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
                  f"peak {sim0.summary['peak_height_m']:.3f} m, release {guess[2]:.3f} s)")
     else:
         guess = tuple(init)
+        run.options = WARM_IPOPT
         log.info(f"initial guess: previous result (release {guess[2]:.3f} s)")
     guess = (guess[0], guess[1], float(np.clip(guess[2], o.T_min, o.T_max)))
     mesh = None
@@ -693,7 +701,12 @@ def _solution_columns(tr: Transcription, sol: dict) -> dict:
     t = np.concatenate([tr.mesh_t, tr.t_col]) * T
     X = np.vstack([sol["X_mesh"], sol["X_col"]])
     Z = np.vstack([sol["Z_mesh"], sol["Z_col"]])
-    P = np.vstack([np.zeros((tr.N + 1, m.nu)), sol["P_pos"] - sol["P_neg"]])
+    # the joint powers are variables at the collocation points only; at the mesh points they
+    # are read off the collocation points' linear interpolation (not 0: a warm start from these
+    # columns would start the power split of a finer mesh far from its solution)
+    Pc = sol["P_pos"] - sol["P_neg"]
+    Pm = np.column_stack([np.interp(tr.mesh_t, tr.t_col, Pc[:, j]) for j in range(m.nu)])
+    P = np.vstack([Pm.reshape(tr.N + 1, m.nu), Pc])
     order = np.argsort(t, kind="stable")
     cols = {"time_s": t[order]}
     for i, n in enumerate(m.state_names):

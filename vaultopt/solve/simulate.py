@@ -735,11 +735,18 @@ def summarise(cols, model, pole, released, bar_zone=BAR_ZONE):
     return s
 
 
+#: model.flight.release_function of each chain (a CasADi Function; release_clearance)
+_RELEASE_F: dict = {}
+
+
 def release_clearance(cols, model, bar_zone=BAR_ZONE, bar_x=None):
     """The bar every body point passes above after release with the posture frozen, from the
     last row of a trajectory (``model.flight.bar_clearance``; docs/optimisation.md)."""
     nq = model.nq
     x = [float(cols[n][-1]) for n in model.state_names]
-    P, c, v, w = release_function(model.chain)(x[:nq], x[nq:])
+    key = id(model.chain)
+    if key not in _RELEASE_F or _RELEASE_F[key][0] is not model.chain:
+        _RELEASE_F[key] = (model.chain, release_function(model.chain))   # built once per chain
+    P, c, v, w = _RELEASE_F[key][1](x[:nq], x[nq:])
     return bar_clearance(np.asarray(P), np.asarray(c), np.asarray(v), float(w),
                          body_point_names(model.chain), bar_x=bar_x, bar_zone=bar_zone)
