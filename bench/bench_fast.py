@@ -21,7 +21,8 @@ In one run, one after the other:
 2. One re-optimised sweep point, warm (``solve_point`` of B = 2600 N m^2 from the B = 2522
    optimum, as bench_sweep.py): with the NLP reused (``--repeats`` times after a first call
    that builds it), and with the NLP built anew for every point (``STRUCTURES.clear()`` before
-   each call: today's behaviour).
+   each call: today's behaviour), and with the NLP reused but the Ipopt options of a cold start
+   (``optimise.WARM_IPOPT`` off), interleaved.
 
 Targets (issue 11): one warm point <= 0.5 s; the CLI with the cache warm <= 1.0 s wall. The
 11 x 8 grid: ``python bench/bench_sweep.py`` (its point 4).
@@ -174,8 +175,20 @@ def main(argv=None):
             point = set_keys(problem, {"pole.stiffness": 2600.0})
             starts = [("pole.stiffness=2522", init)]
             first = sw.solve_point(point, "reoptimised", starts)
-            reused, rebuilt = [], []
+            warm_opts = dict(solve_optimise.WARM_IPOPT)
+            solve_optimise.WARM_IPOPT.clear()        # the Ipopt options of a cold start
+            sw.solve_point(point, "reoptimised", starts)   # (its solver created once)
+            solve_optimise.WARM_IPOPT.update(warm_opts)
+            reused, rebuilt, cold_opts = [], [], []
             for i in range(a.repeats):
+                solve_optimise.WARM_IPOPT.clear()
+                c0 = time.process_time()
+                pr = sw.solve_point(point, "reoptimised", starts)
+                cpu = time.process_time() - c0
+                solve_optimise.WARM_IPOPT.update(warm_opts)
+                cold_opts.append((pr.wall_s, 0.0, pr.result.stats["iterations"],
+                                  pr.result.stats["solves"][0]["nlp"], cpu,
+                                  pr.result.peak_height_m))
                 c0 = time.process_time()
                 pr = sw.solve_point(point, "reoptimised", starts)
                 cpu = time.process_time() - c0
@@ -192,8 +205,10 @@ def main(argv=None):
                 rebuilt.append((pr.wall_s, sum(x["build_time_s"] for x in pr.result.stats["solves"]),
                                 pr.result.stats["iterations"], pr.result.stats["solves"][0]["nlp"],
                                 cpu, pr.result.peak_height_m))
-            out["point"] = dict(first_s=first.wall_s, reused=reused, rebuilt=rebuilt)
-            for name, rows in (("NLP reused", reused), ("NLP built per point", rebuilt)):
+            out["point"] = dict(first_s=first.wall_s, reused=reused, rebuilt=rebuilt,
+                                cold_options=cold_opts, warm_options=warm_opts)
+            for name, rows in (("NLP reused", reused), ("NLP built per point", rebuilt),
+                               ("NLP reused, Ipopt options of a cold start", cold_opts)):
                 log(f"2. one re-optimised point, warm, {name}: median {med([r[0] for r in rows]):.3f} s"
                     f" (runs {', '.join(f'{r[0]:.2f}' for r in rows)}), of which NLP "
                     f"{med([r[1] for r in rows]):.3f} s, {med([r[2] for r in rows]):.0f} "

@@ -8,10 +8,12 @@ import numpy as np
 
 from vaultopt.model.constants import G, GROUND_Y
 from vaultopt.model.flight import bar_clearance, frozen_point
+from vaultopt.problem import load_problem, problem_from_dict
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.collocation import Transcription
 from vaultopt.solve.optimise import _solution_columns, _spec, guess_from_trajectory
 
+from test_fourseg import FOUR
 from test_nlp_reuse import tiny
 
 
@@ -99,3 +101,18 @@ def test_bar_clearance_at_once_equals_one_position_at_a_time():
             assert (x is None) == (h is None)
             if h is not None:
                 assert abs(x - h) < 1e-12
+
+
+def test_power_split_layout_with_several_joints():
+    """Four segments (three joints beyond the wrist, split per point and joint): from any
+    point w, ``with_power_split`` meets both split blocks exactly (the hand-tuned guess of the
+    four-segment problem has zero powers there, so a random point is used)."""
+    d = load_problem(FOUR).to_dict()
+    d["optimisation"]["mesh_intervals"] = 3
+    tr = Transcription(_spec(problem_from_dict(d, path=str(FOUR))))
+    w = np.random.default_rng(5).uniform(0.2, 1.0, tr.w.shape[0])
+    w2 = tr.with_power_split(w)
+    for name, (pos, neg) in Transcription.POWER_SPLITS.items():
+        assert _block_residual(tr, w2, name) < 1e-9, name
+        assert _block_residual(tr, w, name) > 1.0
+        assert tr.unpack(w2)[pos].shape[1] == 3
