@@ -701,9 +701,10 @@ def _solution_columns(tr: Transcription, sol: dict) -> dict:
     t = np.concatenate([tr.mesh_t, tr.t_col]) * T
     X = np.vstack([sol["X_mesh"], sol["X_col"]])
     Z = np.vstack([sol["Z_mesh"], sol["Z_col"]])
-    # the joint powers are variables at the collocation points only; at the mesh points they
-    # are read off the collocation points' linear interpolation (not 0: a warm start from these
-    # columns would start the power split of a finer mesh far from its solution)
+    # every joint's power at the mesh points is read off the collocation points' linear
+    # interpolation (was 0: a warm start from these columns started the power split of a finer
+    # mesh far from its solution; guess_from_trajectory then sets the mesh and between points'
+    # split from the torques and speeds)
     Pc = sol["P_pos"] - sol["P_neg"]
     Pm = np.column_stack([np.interp(tr.mesh_t, tr.t_col, Pc[:, j]) for j in range(m.nu)])
     P = np.vstack([Pm.reshape(tr.N + 1, m.nu), Pc])
