@@ -11,6 +11,7 @@ from vaultopt.problem.parse import load_problem
 from vaultopt.results.store import check_out_dir
 from vaultopt.results.writing import init_from_result, write_optimisation
 from vaultopt.solve.optimise import optimise
+from vaultopt.solve.robust import optimise_robust, outcome_words
 from vaultopt.solve.simulate import OUTCOMES
 
 
@@ -26,6 +27,10 @@ def register(add):
                    "(default: optimisation.time_limit of the problem, 60 s)")
     s.add_argument("--max-iter", type=int, metavar="N",
                    help="Ipopt iterations per solve (default: optimisation.max_iter, 500)")
+    s.add_argument("--robust", action="store_true",
+                   help="one profile that stays a valid vault when performed a little "
+                   "differently: the scenarios of [optimisation.robust] (default: torques "
+                   "-/+5 %%, the profile 20 ms earlier and later; docs/optimisation.md)")
     s.set_defaults(func=cmd_optimise)
 
 
@@ -45,8 +50,12 @@ def cmd_optimise(a) -> int:
                                  f"infeasibility {inf:.1e}", flush=True))
     # a signal stops the run at once (Ipopt and IDAS included; cli.main handles it) and
     # nothing is written
-    res = optimise(prob, init=init, progress=progress, time_limit=a.time_limit,
-                   max_iter=a.max_iter)
+    if a.robust or prob.optimisation.robust is not None:
+        res = optimise_robust(prob, init=init, progress=progress, time_limit=a.time_limit,
+                              max_iter=a.max_iter)
+    else:
+        res = optimise(prob, init=init, progress=progress, time_limit=a.time_limit,
+                       max_iter=a.max_iter)
     write_optimisation(prob, res, out, force=a.force, argv=sys.argv)
     for line in summary_lines(prob, res):
         print(line)
@@ -101,6 +110,32 @@ def summary_lines(prob, res) -> list:
     n = len(st.get("solves", []))
     lines.append(f"solver: {st['iterations']} iterations in {n} solve{'' if n == 1 else 's'}, "
                  f"{st['wall_time_s']:.1f} s, mesh {st['mesh_intervals']} x {st['degree']}")
+    if getattr(res, "robust", None) is not None:
+        lines += robust_lines(res.robust)
     if res.message:
         lines.append(f"note: {res.message}")
+    return lines
+
+
+def _m(v) -> str:
+    return "  --  " if v is None else f"{v:.3f}"
+
+
+def robust_lines(rb: dict) -> list:
+    """The robust optimum's scenarios beside the plain optimum's, re-simulated."""
+    pl = rb["plain"]
+    lines = [f"robust optimum ({rb['objective']} over {rb['n_scenarios']} scenarios): nominal "
+             f"{_m(rb['nominal_height_m'])} m, worst case {_m(rb['worst_height_m'])} m"
+             + (f" ({rb['worst_case']})" if rb["worst_case"] else "")
+             + ("; every scenario a valid vault" if rb["all_valid"] else
+                f"; NOT valid: {', '.join(rb['invalid'])}"),
+             f"plain optimum: nominal {_m(pl['nominal_height_m'])} m, worst case "
+             f"{_m(pl['worst_height_m'])} m"
+             + (f" ({pl['worst_case']})" if pl["worst_case"] else "")
+             + (f"; NOT valid: {', '.join(pl['invalid'])}" if pl["invalid"] else ""),
+             f"  {'scenario':<16}{'robust (m)':>11}  {'plain (m)':>10}  robust / plain"]
+    for r, p in zip(rb["scenarios"], pl["scenarios"]):
+        lines.append(f"  {r['case']:<16}{_m(r['resimulated_peak_height_m']):>11}  "
+                     f"{_m(p['resimulated_peak_height_m']):>10}  {outcome_words(r)} / "
+                     f"{outcome_words(p)}")
     return lines

@@ -19,11 +19,11 @@ from vaultopt.model.athlete import Chain, Segment
 from vaultopt.model.constants import GROUND_Y
 from vaultopt.model.pole import PoleProperties
 from vaultopt.model.torques import TorqueProfile
-from vaultopt.problem.tables import (LIMITS, OBJECTIVE_TABLE, OPTIMISATION, SIMULATION,
+from vaultopt.problem.tables import (LIMITS, OBJECTIVE_TABLE, OPTIMISATION, ROBUST, SIMULATION,
                                      TAKEOFF_KEYS, Setting, limit_keys)
 from vaultopt.problem.torques_csv import check_times, load_torques_csv
-from vaultopt.problem.types import (Athlete, Limits, Optimisation, Problem, Simulation, Takeoff,
-                                    hand_position)
+from vaultopt.problem.types import (Athlete, Limits, Optimisation, Problem, Robust, Simulation,
+                                    Takeoff, hand_position)
 from vaultopt.problem.validate import Bad, ProblemError, Table, describe
 
 if sys.version_info >= (3, 11):
@@ -225,9 +225,28 @@ def parse_limits(d, n_joints: int) -> Limits:
     return lim
 
 
+def parse_robust(d) -> Robust:
+    """[optimisation.robust] (an empty table: the defaults)."""
+    if not isinstance(d, Mapping):
+        raise Bad("optimisation.robust", f"must be a table [optimisation.robust] (got "
+                                         f"{describe(d)})")
+    t = Table(d, "optimisation.robust", [s.key for s in ROBUST])
+    r = Robust(**{row.key: read_setting(t, row) for row in ROBUST})
+    if 0 < r.time_shift < 1e-3:
+        raise Bad("optimisation.robust.time_shift",
+                  f"must be 0 or at least 0.001 s (got {r.time_shift!r})")
+    if not (r.torque_scale or r.time_shift or r.stiffness_scale or r.speed_shift):
+        raise Bad("optimisation.robust", "every perturbation (torque_scale, time_shift, "
+                                         "stiffness_scale, speed_shift) is 0: no scenario "
+                                         "besides the nominal vault")
+    return r
+
+
 def _parse_optimisation(d, limits: Limits, chord: float) -> Optimisation:
-    t = Table(d if d is not None else {}, "optimisation", [s.key for s in OPTIMISATION])
-    o = Optimisation(**{row.key: read_setting(t, row) for row in OPTIMISATION})
+    d = dict(d) if d is not None else {}
+    robust = parse_robust(d.pop("robust")) if "robust" in d else None
+    t = Table(d, "optimisation", [s.key for s in OPTIMISATION] + ["robust"])
+    o = Optimisation(**{row.key: read_setting(t, row) for row in OPTIMISATION}, robust=robust)
     if o.T_min > o.T_max:
         raise Bad("optimisation.T_min",
                   f"must be <= optimisation.T_max (got {o.T_min!r} > {o.T_max!r})")

@@ -135,6 +135,22 @@ OPTIMISATION = (
     S("verify_tolerance", 0.01, "m", words="re-simulated height agreement", rng=dict(gt=0)),
     S("max_refinements", 3, kind="integer", words="mesh-refinement passes", rng=dict(ge=0)),
 )
+
+ROBUST_OBJECTIVES = ("worst", "mean")
+#: [optimisation.robust] (solve/robust.py, docs/optimisation.md): the perturbations of the
+#: scenarios a robust optimum must survive; a perturbation of 0 is not a scenario
+ROBUST = (
+    S("torque_scale", 0.05, "", words="relative torque change of a scenario (each joint, then "
+      "all joints, by 1 - this and 1 + this)", rng=dict(ge=0, lt=0.5)),
+    S("time_shift", 0.02, "s", words="time shift of the whole torque profile (earlier and "
+      "later)", rng=dict(ge=0, le=0.2)),
+    S("stiffness_scale", 0.0, "", words="relative pole-stiffness change of a scenario",
+      rng=dict(ge=0, lt=0.5)),
+    S("speed_shift", 0.0, "m/s", words="take-off speed change of a scenario",
+      rng=dict(ge=0, le=2.0)),
+    S("objective", "worst", kind="choice", choices=ROBUST_OBJECTIVES,
+      words="worst: the lowest height over the scenarios maximised; mean: their mean"),
+)
 del S
 
 _BY_KEY = {s.key: s for table in (SIMULATION, LIMITS, OPTIMISATION) for s in table}
@@ -166,6 +182,7 @@ def _flat(table) -> dict:
 SIMULATION_DEFAULTS: dict[str, Any] = _flat(SIMULATION)
 LIMITS_DEFAULTS: dict[str, Any] = _flat(LIMITS)
 OPTIMISATION_DEFAULTS: dict[str, Any] = _flat(OPTIMISATION)
+ROBUST_DEFAULTS: dict[str, Any] = _flat(ROBUST)
 DEFAULTS: dict[str, dict[str, Any]] = {"simulation": SIMULATION_DEFAULTS,
                                        "limits": LIMITS_DEFAULTS,
                                        "optimisation": OPTIMISATION_DEFAULTS}

@@ -9,8 +9,8 @@ import json
 import numbers
 from typing import Any
 
-from vaultopt.problem.tables import (OPTIMISATION_DEFAULTS, PER_JOINT_LIMITS, SIMULATION_DEFAULTS,
-                                     TAKEOFF_KEYS, limit_keys)
+from vaultopt.problem.tables import (OPTIMISATION_DEFAULTS, PER_JOINT_LIMITS, ROBUST_DEFAULTS,
+                                     SIMULATION_DEFAULTS, TAKEOFF_KEYS, limit_keys)
 
 
 def problem_dict(p) -> dict:
@@ -46,6 +46,8 @@ def problem_dict(p) -> dict:
     out["limits"] = opt(ld)
     o = p.optimisation
     out["optimisation"] = opt({k: getattr(o, k) for k in OPTIMISATION_DEFAULTS})
+    if o.robust is not None:
+        out["optimisation"]["robust"] = {k: getattr(o.robust, k) for k in ROBUST_DEFAULTS}
     return out
 
 
@@ -70,11 +72,14 @@ def dumps_toml(d: dict) -> str:
     for sec, body in d.items():
         if not isinstance(body, dict):
             continue
-        scalars = {k: v for k, v in body.items()
-                   if not (isinstance(v, list) and v and isinstance(v[0], dict))}
+        scalars = {k: v for k, v in body.items() if not isinstance(v, dict)
+                   and not (isinstance(v, list) and v and isinstance(v[0], dict))}
         lines += ["", f"[{sec}]"] + [f"{k} = {_toml_value(v)}" for k, v in scalars.items()]
         for k, v in body.items():
-            if k in scalars:
+            if isinstance(v, dict):   # a sub-table, e.g. [optimisation.robust]
+                lines += ["", f"[{sec}.{k}]"] + [f"{ik} = {_toml_value(iv)}"
+                                                  for ik, iv in v.items()]
+            if k in scalars or isinstance(v, dict):
                 continue
             for item in v:
                 lines += ["", f"[[{sec}.{k}]]"]

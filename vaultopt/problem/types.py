@@ -15,7 +15,8 @@ from vaultopt.model.athlete import Segment, hand_position as _hands
 from vaultopt.model.pole import PoleProperties
 from vaultopt.model.takeoff import speed_angle
 from vaultopt.model.torques import TorqueProfile
-from vaultopt.problem.tables import LIMITS, LIMITS_DEFAULTS, OPTIMISATION_DEFAULTS, SIMULATION_DEFAULTS
+from vaultopt.problem.tables import (LIMITS, LIMITS_DEFAULTS, OPTIMISATION_DEFAULTS, ROBUST_DEFAULTS,
+                                     SIMULATION_DEFAULTS)
 from vaultopt.problem.toml_writer import dumps_toml, problem_dict
 
 
@@ -160,6 +161,19 @@ class Limits:
 
 
 @dataclass(frozen=True)
+class Robust:
+    """[optimisation.robust]: the perturbations of a robust optimum's scenarios
+    (solve/robust.py): torque scale (-), time shift (s), stiffness scale (-), take-off speed
+    shift (m/s), and the objective over the scenarios ("worst" or "mean")."""
+
+    torque_scale: float = ROBUST_DEFAULTS["torque_scale"]
+    time_shift: float = ROBUST_DEFAULTS["time_shift"]
+    stiffness_scale: float = ROBUST_DEFAULTS["stiffness_scale"]
+    speed_shift: float = ROBUST_DEFAULTS["speed_shift"]
+    objective: str = ROBUST_DEFAULTS["objective"]
+
+
+@dataclass(frozen=True)
 class Optimisation:
     """[optimisation]: collocation mesh and scheme, objective, free design parameters and their
     bounds, phase-duration bounds (s), solver settings. See docs/problem-format.md."""
@@ -183,6 +197,8 @@ class Optimisation:
     tol: float = OPTIMISATION_DEFAULTS["tol"]
     verify_tolerance: float = OPTIMISATION_DEFAULTS["verify_tolerance"]
     max_refinements: int = OPTIMISATION_DEFAULTS["max_refinements"]
+    #: [optimisation.robust] (None: the plain optimum, one scenario)
+    robust: Robust | None = None
 
 
 @dataclass(frozen=True)

@@ -413,9 +413,55 @@ def compare_figures(runs: list[Run]) -> dict:
             "work": fg.work_figure(runs)}
 
 
+def _h(v) -> str:
+    return "–" if v is None else f"{v:.3f}"
+
+
+def robust_rows(rb: dict) -> list[tuple]:
+    """(scenario, robust height m, robust outcome, plain height m, plain outcome) of a robust
+    optimum's ``robust`` block (solution.json; solve/robust.py), re-simulated; the outcome is
+    "valid" only for a valid vault that keeps every limit."""
+    def word(e):
+        if e["valid"]:
+            return "valid"
+        if e["outcome"] != "valid":
+            return e["outcome"].replace("_", " ")
+        n = len(e["limits_broken"])
+        return f"breaks {n} limit{'' if n == 1 else 's'} ({e['limits_broken'][0]})"
+    return [(r["case"], r["resimulated_peak_height_m"], word(r),
+             p["resimulated_peak_height_m"], word(p))
+            for r, p in zip(rb["scenarios"], rb["plain"]["scenarios"])]
+
+
+def robust_lines(run: Run) -> list[str]:
+    """The robust optimum beside the plain one (nominal, worst case, every scenario), in
+    text lines; [] for a run that is not a robust optimum."""
+    rb = run.summary.get("robust")
+    if not rb:
+        return []
+    pl = rb["plain"]
+    out = [f"{run.label}: robust optimum ({rb['objective']} over {rb['n_scenarios']} "
+           "scenarios) against the plain optimum, every scenario re-simulated:",
+           f"  nominal height: robust {_h(rb['nominal_height_m'])} m, plain "
+           f"{_h(pl['nominal_height_m'])} m",
+           f"  worst-case height: robust {_h(rb['worst_height_m'])} m"
+           f" ({rb['worst_case'] or '–'}), plain {_h(pl['worst_height_m'])} m "
+           f"({pl['worst_case'] or '–'})",
+           f"  valid scenarios: robust {rb['n_scenarios'] - len(rb['invalid'])} of "
+           f"{rb['n_scenarios']}, plain {rb['n_scenarios'] - len(pl['invalid'])} of "
+           f"{rb['n_scenarios']}"]
+    for case, hr, wr, hp, wp in robust_rows(rb):
+        out.append(f"  {case:<14} robust {_h(hr):>6} m {wr:<30.30} plain {_h(hp):>6} m {wp}")
+    return out
+
+
 def compare_text(runs: list[Run], table: dict | None = None) -> str:
     table = table or comparison_table(runs)
     parts = [table_text(table)]
+    for r in runs:
+        lines = robust_lines(r)
+        if lines:
+            parts.append("\n" + "\n".join(lines) + "\n")
     for b in runs[1:]:
         parts.append(f"\n{runs[0].label} against {b.label}:\n")
         parts += [f"  - {s}\n" for s in differences(runs[0], b)]
@@ -429,6 +475,18 @@ def compare_markdown(runs: list[Run], table: dict, figure_names=()) -> str:
     lines = [f"# Comparison: {', '.join(r.label for r in runs)}", ""]
     lines += [f"- **{r.label}**: {r.kind} — `{r.source}`" for r in runs] + [""]
     lines += [table_markdown(table)]
+    for r in runs:
+        rb = r.summary.get("robust")
+        if not rb:
+            continue
+        pl = rb["plain"]
+        lines += [f"## {r.label}: robust against plain optimum", "",
+                  f"Nominal height: robust {_h(rb['nominal_height_m'])} m, plain "
+                  f"{_h(pl['nominal_height_m'])} m. Worst case: robust "
+                  f"{_h(rb['worst_height_m'])} m, plain {_h(pl['worst_height_m'])} m.", "",
+                  "| scenario | robust (m) | robust | plain (m) | plain |", "|---|---:|---|---:|---|"]
+        lines += [f"| {c} | {_h(hr)} | {wr} | {_h(hp)} | {wp} |"
+                  for c, hr, wr, hp, wp in robust_rows(rb)] + [""]
     for b in runs[1:]:
         lines += [f"## {runs[0].label} against {b.label}", ""]
         lines += [f"- {s}" for s in differences(runs[0], b)] + [""]

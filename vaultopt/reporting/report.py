@@ -23,14 +23,15 @@ import numpy as np
 from vaultopt._version import __version__
 from vaultopt.model.athlete import Chain
 from vaultopt.model.constants import G, GROUND_Y
-from vaultopt.model.torques import TorqueProfile
-from vaultopt.reporting.compare import setup_change
+from vaultopt.problem.types import Robust
+from vaultopt.reporting.compare import robust_rows, setup_change
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
 from vaultopt.reporting.text import dominant_sense, num, senses, torque_words
 from vaultopt.solve.limits_check import VERIFY_REL, check_limits
+from vaultopt.solve.robust import perturbed_profile, scenarios
 from vaultopt.solve.workflows import simulate_problem
 
 COACH_JOINT = {1: "wrists (turning the pole top)", 2: "shoulders (angle between arms and body)"}
@@ -88,28 +89,12 @@ def _profile(run: Run):
 
 def robustness_cases(profile, scale: float = SCALE, shift: float = SHIFT) -> list[dict]:
     """The perturbed torque profiles: each joint and all joints scaled by 1 ± scale, all shifted
-    by ∓shift (earlier / later). For two joints: 8 cases."""
-    nj = profile.n_joints
-    cases = []
-    pct = round(scale * 100)
-    for j in range(nj):
-        for f in (1 - scale, 1 + scale):
-            M = np.array(profile.M, float)
-            M[:, j] *= f
-            cases.append(dict(case=f"M{j + 1} {'+' if f > 1 else '-'}{pct}%",
-                              description=f"{joint_name(j + 1)} torque {'+' if f > 1 else '-'}"
-                                          f"{pct} %",
-                              profile=TorqueProfile(profile.time, M)))
-    for f in (1 - scale, 1 + scale):
-        cases.append(dict(case=f"all {'+' if f > 1 else '-'}{pct}%",
-                          description=f"all torques {'+' if f > 1 else '-'}{pct} %",
-                          profile=TorqueProfile(profile.time, np.array(profile.M) * f)))
-    ms = round(shift * 1000)
-    for d in (-shift, shift):
-        cases.append(dict(case=f"shift {'-' if d < 0 else '+'}{ms} ms",
-                          description=f"all torques {ms} ms {'earlier' if d < 0 else 'later'}",
-                          profile=TorqueProfile(np.asarray(profile.time) + d, profile.M)))
-    return cases
+    by ∓shift (earlier / later). For two joints: 8 cases. The scenarios of the robust optimum
+    (``solve.robust.scenarios`` without the nominal one, ``perturbed_profile``)."""
+    names = [joint_name(j + 1) for j in range(profile.n_joints)]
+    scs = scenarios(Robust(torque_scale=scale, time_shift=shift), names)[1:]
+    return [dict(case=sc.case, description=sc.description,
+                 profile=perturbed_profile(profile, sc)) for sc in scs]
 
 
 #: a bound counts as broken when exceeded by more than this fraction of its size (angles: by
@@ -602,6 +587,28 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         parts.append(f"<p class='small'>{e(robustness_sentence(rob))}{e(extra)}</p>")
     else:
         parts.append(f"<p>{e(robustness_sentence(rob))}</p>")
+    rb = run.summary.get("robust")
+    if rb:   # a robust optimum (solve/robust.py): its scenarios beside the plain optimum's
+        pl = rb["plain"]
+        parts.append("<h2>Robust optimum against the plain optimum</h2>")
+        parts.append(f"<p class='small'>One torque profile optimised for the {rb['objective']} "
+                     f"height over {rb['n_scenarios']} ways of performing it. Nominal height: "
+                     f"robust {_fmt(rb['nominal_height_m'], '.2f')} m, plain "
+                     f"{_fmt(pl['nominal_height_m'], '.2f')} m; worst case: robust "
+                     f"{_fmt(rb['worst_height_m'], '.2f')} m, plain "
+                     f"{_fmt(pl['worst_height_m'], '.2f')} m. Valid vaults within every limit: "
+                     f"robust {rb['n_scenarios'] - len(rb['invalid'])}, plain "
+                     f"{rb['n_scenarios'] - len(pl['invalid'])} of {rb['n_scenarios']}.</p>")
+        parts.append("<table class='rob'><tr><th>scenario (re-simulated)</th><th>robust</th>"
+                     "<th>result</th><th>plain</th><th>result</th></tr>")
+        for c, hr, wr, hp, wp in robust_rows(rb):
+            parts.append(f"<tr><td>{e(c)}</td><td>{_with_unit(_fmt(hr, '.2f'), 'm')}</td>"
+                         f"<td class='{'ok' if wr == 'valid' else 'bad'}'>{e(wr)}</td>"
+                         f"<td>{_with_unit(_fmt(hp, '.2f'), 'm')}</td>"
+                         f"<td class='{'ok' if wp == 'valid' else 'bad'}'>{e(wp)}</td></tr>")
+        parts.append("</table>")
+        if rb.get("message"):
+            parts.append(f"<p class='small'>{e(rb['message'])}</p>")
     if "pole_envelope" in figs:                      # the pole's load envelope (docs/pole.md)
         parts.append(envelope_section_html(run, figs["pole_envelope"]))
     # simplifications, two columns

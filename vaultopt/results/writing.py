@@ -168,6 +168,8 @@ def optimisation_solution(problem: Problem, res) -> dict:
                violations=res.violations)
     out.update({k: s.get(k) for k in per_joint + _SOLUTION_KEYS})
     out["solver"] = res.stats
+    if getattr(res, "robust", None) is not None:   # a robust optimum (solve/robust.py)
+        out["robust"] = res.robust
     out["versions"] = store.versions()
     return out
 

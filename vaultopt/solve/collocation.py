@@ -107,6 +107,10 @@ class Spec:
     mesh: np.ndarray | None = None   # interval fractions summing to 1 (None: uniform)
     elastic: bool = False      # feasibility phase: every limit block gets a slack (see below)
     least_work: bool = False   # diagnosis: no work limit, the least positive work minimised
+    #: robust scenarios (solve/robust.py): (lower, upper) bounds (s) of the N interval lengths,
+    #: which are then tied only by sum(H) = T here and to the shared torque knots by the caller;
+    #: None: H = T * mesh fractions (the plain NLP)
+    interval_bounds: tuple | None = None
 
 
 #: constraint blocks that are the model and the transcription, never relaxed by ``elastic``
@@ -233,7 +237,10 @@ class Transcription:
         v["T"] = self._var("T", (1,), o.T_min, o.T_max, 1.0)[0]
         # interval lengths as variables tied to T: keeps T out of every collocation equation
         # (a dense Jacobian column that made derivative generation slow)
-        v["H"] = self._var("H", (N,), o.T_min * self.frac, o.T_max * self.frac, self.frac)
+        if spec.interval_bounds is None:
+            v["H"] = self._var("H", (N,), o.T_min * self.frac, o.T_max * self.frac, self.frac)
+        else:   # robust scenarios: lengths tied to the shared torque knots (solve/robust.py)
+            v["H"] = self._var("H", (N,), *spec.interval_bounds, self.frac)
         v["B"] = (self._var("B", (1,), *o.stiffness_bounds, spec.stiffness)[0]
                   if "stiffness" in free else ca.MX(spec.stiffness))
         v["L"] = (self._var("L", (1,), *o.length_bounds, spec.length)[0] if "length" in free
@@ -329,8 +336,12 @@ class Transcription:
         for i in range(N):
             Sel[i, i * d:(i + 1) * d] = 1.0
         H, par = v["H"], v["par"]
-        self._con("mesh", H - v["T"] * ca.DM(self.frac), 0.0, 0.0, 1.0, "s", self.mesh_t[:-1],
-                  "interval length")
+        if self.spec.interval_bounds is None:
+            self._con("mesh", H - v["T"] * ca.DM(self.frac), 0.0, 0.0, 1.0, "s",
+                      self.mesh_t[:-1], "interval length")
+        else:   # robust scenarios: the caller ties the lengths to the torque knots
+            self._con("mesh", ca.sum1(H) - v["T"], 0.0, 0.0, 1.0, "s", 1.0,
+                      "interval lengths summing to the release time")
         hinv = 1.0 / ca.mtimes(H.T, self._sp(Sel))  # (1, nc)
         XDOT = (ca.mtimes(XM, self._sp(A)) + ca.mtimes(XC, self._sp(Bc))) * ca.repmat(hinv, nx, 1)
         cont = XM[:, 1:] - (XM[:, :-1] * self.D[0] + ca.mtimes(XC, self._sp(Dm)))
@@ -493,11 +504,15 @@ class Transcription:
         # tiny cost on P+ + P- removes the degenerate direction of the power split
         split = 1e-4 * ca.sum2(self.Wpos + self.Wneg) / 1000.0
         self.J = J + reg + split
+        self.J_objective = J    # the objective's own term and the regularisation, which
+        self.J_regularisation = reg + split   # solve/robust.py combines over its scenarios
+        self.violation = ca.MX(0.0)
         if self.spec.elastic:
             # feasibility phase: the weighted l1 sum of the limits' violations (exact penalty,
             # Nocedal & Wright 2006, 17.2; "elastic mode" as in SNOPT, Gill, Murray & Saunders,
             # SIAM Review 47, 2005), with the objective as a small tie-breaker
             viol = sum(ELASTIC_WEIGHTS.get(n, 1.0) * s for n, s in self._slacks)
+            self.violation = viol
             self.J = viol + 1e-3 * self.J
 
     def _assemble(self, v):

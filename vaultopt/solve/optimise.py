@@ -62,6 +62,7 @@ class OptimiseResult:
     violations: list
     nlp: dict = field(default_factory=dict)
     solver_log: str = ""     #: what IDAS / Ipopt wrote on the C-level stderr (never shown)
+    robust: dict | None = None   #: the robust optimum's scenarios (solve/robust.py), or None
 
     @property
     def resimulated_peak_height_m(self):
@@ -678,3 +679,11 @@ def _solution_columns(tr: Transcription, sol: dict) -> dict:
     for j in range(m.nu):
         cols[f"P{j + 1}_W"] = P[order, j]
     return cols
+
+
+# public names for solve/robust.py: the robust optimum reuses this module's run (caps, the
+# captured stderr), its interrupt-checked calls and its re-simulation checks
+Run = _Run
+call = _call
+solution_columns = _solution_columns
+check_release_chord = _check_release_chord

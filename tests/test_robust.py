@@ -1,0 +1,206 @@
+"""Robust optimal control (solve/robust.py, [optimisation.robust], `optimise --robust`).
+
+A small fast case (coarse mesh, small perturbations): the robust NLP converges, every scenario
+re-simulated by the forward integrator with its perturbed profile (the time shift included)
+reproduces its scenario's height and keeps every limit; the combined derivatives assembled from
+the scenarios' SX derivatives agree with CasADi's own MX derivatives of the same NLP; the
+solution.json block and the CLI flag; the validation errors.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import vaultopt
+from vaultopt.cli import main
+from vaultopt.model.torques import TorqueProfile
+from vaultopt.problem import ProblemError, load_problem, problem_from_dict
+from vaultopt.problem.types import Robust
+from vaultopt.reporting.report import robustness_cases
+from vaultopt.solve import robust as rb
+from vaultopt.solve import workflows as wf
+from vaultopt.solve.optimise import Run, optimise
+
+ROOT = Path(__file__).resolve().parents[1]
+REF = ROOT / "problems" / "reijne2016.toml"
+SMALL = {"torque_scale": 0.01, "time_shift": 0.005}
+
+
+def _small(robust=SMALL, mesh=4):
+    d = load_problem(REF).to_dict()
+    d["optimisation"].update(mesh_intervals=mesh, max_refinements=0, time_limit=600.0)
+    d["optimisation"]["robust"] = dict(robust)
+    return problem_from_dict(d)
+
+
+@pytest.fixture(scope="module")
+def small():
+    p = _small()
+    return p, rb.optimise_robust(p)
+
+
+# ============================================================================ settings
+@pytest.mark.parametrize("bad, words", [
+    ({"torque_scale": -0.1}, "optimisation.robust.torque_scale: must be >= 0"),
+    ({"torque_scale": 0.6}, "optimisation.robust.torque_scale: must be < 0.5"),
+    ({"time_shift": 0.3}, "optimisation.robust.time_shift: must be <= 0.2"),
+    ({"time_shift": 0.0005}, "optimisation.robust.time_shift: must be 0 or at least 0.001 s"),
+    ({"objective": "best"}, "optimisation.robust.objective: must be one of 'worst', 'mean'"),
+    ({"torque_scale": 0, "time_shift": 0}, "optimisation.robust: every perturbation"),
+    ({"torque_scal": 0.05}, "optimisation.robust.torque_scal: unknown key (did you mean "
+                            "'torque_scale'?)"),
+    ({"speed_shift": "fast"}, "optimisation.robust.speed_shift: must be a number"),
+])
+def test_robust_settings_are_validated(bad, words):
+    d = load_problem(REF).to_dict()
+    d["optimisation"]["robust"] = bad
+    with pytest.raises(ProblemError) as e:
+        problem_from_dict(d, "x.toml")
+    assert str(e.value).startswith("x.toml: ") and words in str(e.value)
+
+
+def test_robust_settings_round_trip():
+    d = load_problem(REF).to_dict()
+    d["optimisation"]["robust"] = {"torque_scale": 0.03, "objective": "mean"}
+    p = problem_from_dict(d)
+    assert p.optimisation.robust == Robust(torque_scale=0.03, objective="mean")
+    assert problem_from_dict(p.to_dict()) == p
+    assert "[optimisation.robust]" in p.to_toml()
+    assert load_problem(REF).optimisation.robust is None
+
+
+def test_shipped_robust_problem_has_the_defaults():
+    p = load_problem(ROOT / "problems" / "reijne2016-robust.toml")
+    assert p.optimisation.robust == Robust()
+
+
+# ============================================================================ scenarios
+def test_default_scenarios_are_the_reports_robustness_cases():
+    """1 + 6 + 2 = 9 scenarios for two joints, the same cases (names and perturbed profiles)
+    as the report's robustness table."""
+    p = load_problem(REF)
+    scs = rb.scenarios(Robust(), wf.model_for(p).joint_names)
+    assert len(scs) == 9 and scs[0].case == "nominal"
+    cases = robustness_cases(p.torques)
+    assert [s.case for s in scs[1:]] == [c["case"] for c in cases]
+    for s, c in zip(scs[1:], cases):
+        assert rb.perturbed_profile(p.torques, s) == c["profile"]
+    more = rb.scenarios(Robust(stiffness_scale=0.1, speed_shift=0.2), ["wrist", "shoulder"])
+    assert len(more) == 13 and more[-1].case == "speed +0.2 m/s"
+
+
+def test_perturbed_takeoff_and_pole():
+    p = load_problem(REF)
+    sc = rb.Scenario("s", "", (1.0, 1.0), stiffness_factor=1.1, speed_shift=-0.3)
+    x0 = p.takeoff_state
+    nq = len(x0) // 2
+    x1 = rb.perturbed_takeoff(x0, nq, sc)
+    assert np.hypot(x1[nq], x1[nq + 1]) == pytest.approx(np.hypot(x0[nq], x0[nq + 1]) - 0.3)
+    assert np.arctan2(x1[nq + 1], -x1[nq]) == pytest.approx(np.arctan2(x0[nq + 1], -x0[nq]))
+    assert rb.perturbed_pole(p.pole, sc).stiffness == pytest.approx(1.1 * p.pole.stiffness)
+
+
+def test_layout_puts_the_mesh_on_the_shifted_knots():
+    """The scenario's mesh points are the shifted knots in (0, T) and its release; the torque
+    of the shifted profile is linear between them (no knot inside an interval)."""
+    h = 0.08
+    for shift in (-0.05, -0.02, 0.0, 0.02):
+        lay = rb._layout(h, shift, 0.93)
+        pts = lay.points(h, shift, 0.93)
+        knots = np.arange(20) * h + shift
+        inside = knots[(knots > 1e-9) & (knots < 0.93)]
+        assert np.allclose(np.sort(pts[1:-1]), inside)
+        assert np.all(np.diff(pts) >= rb.EPS)
+
+
+# ============================================================================ the NLP
+def test_combined_derivatives_match_casadi():
+    """The Jacobian and the Hessian of the Lagrangian assembled from each signature's SX
+    derivatives (block diagonal) and the links' agree with CasADi's MX derivatives of the
+    whole NLP, at a start point and random multipliers."""
+    p = _small(mesh=3)
+    run = Run(p, None, 300, 200)
+    scs = rb.scenarios(p.optimisation.robust, wf.model_for(p).joint_names)
+    plain = optimise(p, diagnose=False)
+    h = plain.T / 2.5
+    prof = TorqueProfile(np.arange(5) * h, rb._resample(plain.profile, h, 5))
+    g = rb._guesses(run, p, scs, prof, plain.T, plain.sim.columns)
+    nlp, w0 = rb._build(run, p, scs, prof, h, g)
+    _, d = nlp.derivatives()
+    rng = np.random.default_rng(1)
+    lam = rng.normal(size=nlp._ng)
+    J = np.asarray(d["jac_g"](w0, [])[1].full())
+    Jref = ca.Function("j", [nlp.w], [ca.jacobian(nlp.g, nlp.w)])(w0).full()
+    assert np.max(np.abs(J - Jref)) <= 1e-8 * max(1.0, np.max(np.abs(Jref)))
+    H = np.asarray(d["hess_lag"](w0, [], 0.7, lam).full())
+    L = 0.7 * nlp.J + ca.dot(ca.DM(lam), nlp.g)
+    Href = np.triu(ca.Function("h", [nlp.w], [ca.hessian(L, nlp.w)[0]])(w0).full())
+    assert np.max(np.abs(H - Href)) <= 1e-7 * max(1.0, np.max(np.abs(Href)))
+
+
+def test_small_robust_optimum_is_verified_scenario_by_scenario(small):
+    """Every scenario converged, re-simulated with its perturbed profile (time shift
+    included), releasing at its own T_k, reproduces its height within 1 cm and keeps every
+    limit at every instant; the worst case is the objective's."""
+    p, res = small
+    b = res.robust
+    assert res.converged and res.stats["verified"], res.message
+    assert b["n_scenarios"] == 9 and b["all_valid"] and b["verified"]
+    for e in b["scenarios"]:
+        assert e["valid"] and e["verified"] and e["limits_broken"] == []
+        assert abs(e["peak_height_m"] - e["resimulated_peak_height_m"]) <= 0.01
+    hs = [e["resimulated_peak_height_m"] for e in b["scenarios"]]
+    assert b["worst_height_m"] == min(hs)
+    assert b["nominal_height_m"] == hs[0]
+    # the NLP's worst case is the epigraph variable's (to the solver's tolerance)
+    assert b["nlp_worst_height_m"] == pytest.approx(min(e["peak_height_m"]
+                                                        for e in b["scenarios"]), abs=1e-6)
+    # the nominal scenario is the result: its profile is the shared one, re-simulated
+    assert res.profile == vaultopt.TorqueProfile(res.profile.time, res.profile.M)
+    assert res.resimulated_peak_height_m == pytest.approx(hs[0])
+    # the plain optimum's scenarios come along for comparison
+    assert len(b["plain"]["scenarios"]) == 9
+
+
+def test_time_shifted_scenario_uses_exactly_the_shifted_profile(small):
+    """The "later" scenario's collocation torques are the shared profile 5 ms later, held at
+    its first value before: the same TorqueProfile the simulator gets."""
+    p, res = small
+    b = res.robust
+    later = next(e for e in b["scenarios"] if e["case"] == "shift +5 ms")
+    assert later["time_shift_s"] == 0.005
+    prof = rb.perturbed_profile(res.profile, rb.Scenario("x", "", (1.0, 1.0), shift=0.005))
+    t = np.linspace(0, 0.2, 41)
+    assert np.allclose(prof.value(t[t <= 0.005]), res.profile.M[0])
+    assert np.allclose(prof.value(t + 0.005), res.profile.value(t))
+
+
+def test_solution_json_and_cli(tmp_path, small, capsys):
+    """`vaultopt optimise --robust` writes the robust block (keys documented in
+    docs/results-format.md) and prints the scenarios beside the plain optimum's."""
+    p, res = small
+    out = tmp_path / "r"
+    vaultopt.write_optimisation(p, res, out, argv=["test"])
+    sol = json.loads((out / "solution.json").read_text())
+    blk = sol["robust"]
+    doc = (ROOT / "docs" / "results-format.md").read_text()
+    keys = set(blk) | set(blk["scenarios"][0]) | set(blk["plain"]) | set(blk["knots"])
+    keys |= set(blk["settings"]) | set(blk["history"][0])
+    missing = sorted(k for k in keys if f"`{k}`" not in doc)
+    assert missing == []
+    # the CLI flag: a problem without [optimisation.robust] and --robust (tiny case)
+    d = load_problem(REF).to_dict()
+    d["optimisation"].update(mesh_intervals=3, max_refinements=0)
+    prob = tmp_path / "tiny.toml"
+    prob.write_text(problem_from_dict(d).to_toml())
+    code = main(["optimise", str(prob), "--robust", "--quiet", "--out", str(tmp_path / "c")])
+    text = capsys.readouterr().out
+    assert "robust optimum (worst over 9 scenarios)" in text and "plain optimum" in text
+    sol = json.loads((tmp_path / "c" / "solution.json").read_text())
+    assert sol["robust"]["n_scenarios"] == 9
+    assert sol["robust"]["settings"]["time_shift_s"] == 0.02
+    assert code in (0, 1)
