@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Regenerate every committed result from the shipped problem files (about a minute):
+# Regenerate every committed result from the shipped problem files (a minute or two, and up to
+# 15 minutes for the robust optimum of reijne2016-robust on a loaded 2-core machine):
 #   bash results/regenerate.sh
 # For each problems/<name>.toml: the hand-tuned profile simulated (results/<name>-handtuned),
 # the optimum (results/<name>), their comparison (results/<name>-compare) and the coach export
@@ -16,3 +17,6 @@ for prob in problems/*.toml; do
     "$VAULTOPT" export "results/$name" "results/$name-handtuned" --labels optimal,hand-tuned \
         --out "results/$name-export" --force --quiet
 done
+# the robust optimum beside the plain one (docs/optimisation.md, "The robust optimum")
+"$VAULTOPT" compare results/reijne2016-robust results/reijne2016 --labels robust,plain \
+    --out results/reijne2016-robust-vs-plain --force

@@ -39,6 +39,7 @@ from vaultopt.reporting.sweep_report import sweep
 from vaultopt.results import (Result, ResultError, check_out_dir, init_from_result, input_files,
                               load_result, replay, write_optimisation, write_simulation)
 from vaultopt.solve import optimise as solve_optimise
+from vaultopt.solve import robust as solve_robust
 from vaultopt.solve.optimise import OptimiseResult
 from vaultopt.results.sweep_store import load_sweep
 from vaultopt.solve.simulate import SimResult
@@ -87,8 +88,8 @@ def simulate(problem: Problem, torques: TorqueProfile | None = None, **kwargs) -
     return simulate_problem(problem, torques, **kwargs)
 
 
-def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True
-             ) -> OptimiseResult:
+def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True,
+             robust: bool = False) -> OptimiseResult:
     """The optimal technique: torques (and pole, take-off where ``[optimisation] free``) that
     give the highest vault within the problem's ``[limits]``, by direct collocation (Ipopt),
     verified by a forward re-simulation and refined where they disagree.
@@ -105,6 +106,10 @@ def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True
     diagnose : bool
         After a failure, solve once more with the work limit doubled and say whether that limit
         is what makes the problem infeasible.
+    robust : bool
+        The robust optimum over the scenarios of ``[optimisation.robust]`` (its defaults when the
+        problem has none; always when it has one): ``OptimiseResult.robust`` holds every
+        scenario (docs/optimisation.md, "The robust optimum").
 
     Returns
     -------
@@ -119,6 +124,8 @@ def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True
         init = init.path
     if isinstance(init, (str, os.PathLike)):
         init = init_from_result(init, problem)
+    if robust or problem.optimisation.robust is not None:
+        return solve_robust.optimise_robust(problem, init=init, progress=progress)
     return solve_optimise.optimise(problem, init=init, progress=progress, diagnose=diagnose)
 
 

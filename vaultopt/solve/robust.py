@@ -60,14 +60,15 @@ from vaultopt.problem.types import Problem, Robust
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.collocation import Block, Spec, Transcription
 from vaultopt.solve.limits_check import VERIFY_REL, check_limits
-from vaultopt.solve.optimise import (FEASIBLE_SLACK, FIRST_SOLVE_SHARE, OptimiseResult, Run,
-                                     call, check_release_chord, guess_from_trajectory, optimise,
-                                     solution_columns)
+from vaultopt.solve.optimise import (CAP_STATUSES, FEASIBLE_SLACK, FIRST_SOLVE_SHARE,
+                                     OptimiseResult, Run, call, check_release_chord,
+                                     guess_from_trajectory, optimise, solution_columns)
 from vaultopt.solve.simulate import OUTCOMES
 
 log = logging.getLogger(__name__)
 
 EPS = 2e-3          #: s, the shortest collocation interval of a scenario (release after a knot)
+NEARLY_FEASIBLE = 1e-3   #: scaled violation of a timed-out solve worth continuing
 EDGE = 1e-5         #: s, a release this close to its segment's edge moves to the next segment
 MAX_RELAYOUTS = 1   #: re-solves with the releases moved to other knot segments (measured: a
 #: second move can undo the first, a release that wants to sit on a knot)
@@ -571,7 +572,13 @@ def _scenario_guesses(nlp: RobustNLP, w) -> list:
     out = []
     for sc, tr, wk in zip(nlp.scs, nlp.trs, nlp.split(w)[3]):
         sol = tr.unpack(wk)
-        out.append((solution_columns(tr, sol), perturbed_profile(prof, sc), float(sol["T"][0])))
+        T = float(sol["T"][0])
+        # the scenario's own mesh (its interval lengths), not the signature's uniform fractions
+        frac = np.asarray(sol["H"], float) / T
+        mesh_t = np.concatenate([[0.0], np.cumsum(frac)])
+        t_col = np.concatenate([mesh_t[i] + tr.tau[1:] * frac[i] for i in range(tr.N)])
+        on_mesh = SimpleNamespace(m=tr.m, mesh_t=mesh_t, t_col=t_col, N=tr.N)
+        out.append((solution_columns(on_mesh, sol), perturbed_profile(prof, sc), T))
     return out
 
 
@@ -699,6 +706,15 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
             notes.append(f"the solve on {nlp.n_p} knot intervals failed ({out['status']}); "
                          f"the solution on {kept[0].n_p} knot intervals is kept")
             break
+        if (not out["success"] and CAP_STATUSES.get(out["status"]) == "time"
+                and out["constraint_violation"] <= NEARLY_FEASIBLE and not run.expired()):
+            # stopped by its share of the time while nearly feasible: go on from there (the
+            # feasibility phase from the start found a worse local least violation)
+            log.info("the robust solve stopped by its share of the time, nearly feasible: "
+                     "going on from its last iterate")
+            o2 = run.solve(nlp, out["w"], "robust, continued")
+            if o2["success"] or o2["constraint_violation"] < out["constraint_violation"]:
+                out = o2
         if not out["success"]:
             out, how, words, nlp = _feasibility(run, problem, scs, nlp, guesses, prof, h, out)
             if how == "infeasible":
@@ -742,7 +758,9 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
                    + ", ".join(f"{e['case']} ({(e['difference_m'] or float('inf')) * 100:.1f} cm)"
                                for e in entries if not e.get("verified")))
     if not converged and how != "infeasible":
-        msg.append(f"no robust optimum: Ipopt did not converge ({out['status']})")
+        msg.append(f"no robust optimum: stopped by the time limit of {run.time_limit:g} s"
+                   if run.cap == "time" else
+                   f"no robust optimum: Ipopt did not converge ({out['status']})")
         msg += nlp.violations(w)
     block = dict(objective=nlp.objective,
                  settings=dict(torque_scale=robust.torque_scale, time_shift_s=robust.time_shift,
@@ -783,6 +801,10 @@ def _feasibility(run, problem, scs, nlp, guesses, prof, h, first):
     Every slack zero: solved again from there ("recovered"). Otherwise the closest profile, and
     in words which scenario misses which limit ("infeasible")."""
     layouts = nlp.layouts
+    # start from the failed solve's last iterate (its guesses otherwise): measured, the failed
+    # solve had come closer to every limit than the start
+    guesses = _scenario_guesses(nlp, first["w"])
+    prof, h = nlp.profile(first["w"]), nlp.split(first["w"])[0]
     for _ in range(MAX_RELAYOUTS + 1):
         el, w0 = _build(run, problem, scs, prof, h, guesses, elastic=True, layouts=layouts)
         if run.expired():
