@@ -15,8 +15,8 @@ import argparse
 import csv
 import sys
 
-import vaultopt
 from vaultopt.problem.types import Robust
+from vaultopt.reporting.runs import load_run
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.optimise import Run
 from vaultopt.solve.robust import robustness_of, scenarios
@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     rows = []
     for path in a.results:
-        r = vaultopt.load_result(path)
+        r = load_run(path)     # a fixed pole and take-off: the problem's (as the shipped ones)
         prob = r.problem
         T = float(r.summary["release_time_s"])
         run = Run(prob, None, 600.0, 500)

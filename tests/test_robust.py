@@ -20,7 +20,9 @@ from vaultopt.cli import main
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem import ProblemError, load_problem, problem_from_dict
 from vaultopt.problem.types import Robust
+from vaultopt.reporting.compare import compare_markdown, compare_text, comparison_table
 from vaultopt.reporting.report import robustness_cases
+from vaultopt.reporting.runs import load_runs
 from vaultopt.solve import robust as rb
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.optimise import Run, optimise
@@ -211,6 +213,14 @@ def test_solution_json_and_cli(tmp_path, small, capsys):
     keys |= set(blk["settings"]) | set(blk["history"][0])
     missing = sorted(k for k in keys if f"`{k}`" not in doc)
     assert missing == []
+    # compare shows the robust optimum beside the plain one, scenario by scenario
+    runs = load_runs([str(out)], labels=["robust"])
+    text = compare_text(runs)
+    assert "robust optimum (worst over 3 scenarios) against the plain optimum" in text
+    for e in blk["scenarios"]:
+        assert f"{e['resimulated_peak_height_m']:.3f}" in text and e["case"] in text
+    md = compare_markdown(runs, comparison_table(runs))
+    assert "## robust: robust against plain optimum" in md
     # the CLI flag: a problem without [optimisation.robust] and --robust gets the defaults (a
     # tiny mesh and a short time limit: the result may be the closest profile found so far)
     d = load_problem(REF).to_dict()

@@ -451,7 +451,8 @@ def robust_lines(run: Run) -> list[str]:
            f"{rb['n_scenarios']}, plain {rb['n_scenarios'] - len(pl['invalid'])} of "
            f"{rb['n_scenarios']}"]
     for case, hr, wr, hp, wp in robust_rows(rb):
-        out.append(f"  {case:<14} robust {_h(hr):>6} m {wr:<30.30} plain {_h(hp):>6} m {wp}")
+        out.append(f"  {case:<14} robust {_h(hr):>6} m  {wr}")
+        out.append(f"  {'':<14} plain  {_h(hp):>6} m  {wp}")
     return out
 
 
