@@ -40,6 +40,7 @@ from vaultopt.results import (Result, ResultError, check_out_dir, init_from_resu
                               load_result, replay, write_optimisation, write_simulation)
 from vaultopt.solve import optimise as solve_optimise
 from vaultopt.solve import robust as solve_robust
+from vaultopt.solve import pole_choice
 from vaultopt.solve.optimise import OptimiseResult
 from vaultopt.results.sweep_store import load_sweep
 from vaultopt.solve.simulate import SimResult
@@ -89,7 +90,7 @@ def simulate(problem: Problem, torques: TorqueProfile | None = None, **kwargs) -
 
 
 def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True,
-             robust: bool = False) -> OptimiseResult:
+             choose_pole: bool = False, robust: bool = False) -> OptimiseResult:
     """The optimal technique: torques (and pole, take-off where ``[optimisation] free``) that
     give the highest vault within the problem's ``[limits]``, by direct collocation (Ipopt),
     verified by a forward re-simulation and refined where they disagree.
@@ -106,6 +107,10 @@ def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True,
     diagnose : bool
         After a failure, solve once more with the work limit doubled and say whether that limit
         is what makes the problem infeasible.
+    choose_pole : bool
+        As ``vaultopt optimise`` does: when no verified valid vault is found with the given
+        pole, solve again with the pole free near it and say which pole works, in
+        ``result.pole_suggestion`` (``vaultopt.solve.pole_choice``; docs/optimisation.md).
     robust : bool
         The robust optimum over the scenarios of ``[optimisation.robust]`` (its defaults when the
         problem has none; always when it has one): ``OptimiseResult.robust`` holds every
@@ -126,6 +131,9 @@ def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True,
         init = init_from_result(init, problem)
     if robust or problem.optimisation.robust is not None:
         return solve_robust.optimise_robust(problem, init=init, progress=progress)
+    if choose_pole:
+        return pole_choice.optimise_choosing_pole(problem, init=init, progress=progress,
+                                                  diagnose=diagnose)
     return solve_optimise.optimise(problem, init=init, progress=progress, diagnose=diagnose)
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from vaultopt.model.constants import BAR_ZONE
+from vaultopt.model.pole_catalogue import FLEX_LOAD_DEFAULT
 
 
 @dataclass(frozen=True)
@@ -110,6 +111,13 @@ LIMITS = (
                                            "take-off energy", rng=dict(gt=0)),
 )
 
+#: optional keys of [takeoff] (the state keys TAKEOFF_KEYS are required); source of the loss:
+#: docs/model.md "Energy lost at the plant" (model.takeoff.plant)
+TAKEOFF = (
+    S("energy_loss", 0.0, "", words="fraction of the athlete's kinetic energy at take-off lost "
+                                    "at the plant", rng=dict(ge=0, lt=1)),
+)
+
 #: [optimisation]; bounds are required only for parameters listed in ``free``
 OPTIMISATION = (
     S("mesh_intervals", 12, kind="integer", words="collocation intervals", rng=dict(ge=1)),
@@ -151,9 +159,23 @@ ROBUST = (
     S("objective", "worst", kind="choice", choices=ROBUST_OBJECTIVES,
       words="worst: the lowest height over the scenarios maximised; mean: their mean"),
 )
+
+#: [pole] described as bought (docs/pole.md); converted to length / stiffness by
+#: model/pole_catalogue.py. Each is an alternative to, or a check on, pole.length / stiffness.
+POLE_CATALOGUE = (
+    S("catalogue_length", None, "m", words="catalogue length of the pole", rng=dict(gt=0)),
+    S("grip_below_top", None, "m", words="top hand below the top of the pole", rng=dict(ge=0)),
+    S("flex", None, "m", words="flex number: mid-span deflection in the flex test",
+      rng=dict(gt=0)),
+    S("flex_span", None, "m", words="distance between the supports of the flex test",
+      rng=dict(gt=0)),
+    S("flex_load", FLEX_LOAD_DEFAULT, "N", words="load hung at mid-span in the flex test",
+      rng=dict(gt=0)),
+    S("weight_rating", None, "kg", words="manufacturer's weight rating", rng=dict(gt=0)),
+)
 del S
 
-_BY_KEY = {s.key: s for table in (SIMULATION, LIMITS, OPTIMISATION) for s in table}
+_BY_KEY = {s.key: s for table in (SIMULATION, LIMITS, OPTIMISATION, TAKEOFF) for s in table}
 
 
 def setting(key: str) -> Setting:
@@ -183,6 +205,7 @@ SIMULATION_DEFAULTS: dict[str, Any] = _flat(SIMULATION)
 LIMITS_DEFAULTS: dict[str, Any] = _flat(LIMITS)
 OPTIMISATION_DEFAULTS: dict[str, Any] = _flat(OPTIMISATION)
 ROBUST_DEFAULTS: dict[str, Any] = _flat(ROBUST)
+TAKEOFF_DEFAULTS: dict[str, Any] = _flat(TAKEOFF)
 DEFAULTS: dict[str, dict[str, Any]] = {"simulation": SIMULATION_DEFAULTS,
                                        "limits": LIMITS_DEFAULTS,
                                        "optimisation": OPTIMISATION_DEFAULTS}

@@ -23,13 +23,16 @@ import numpy as np
 from vaultopt._version import __version__
 from vaultopt.model.athlete import Chain
 from vaultopt.model.constants import G, GROUND_Y
+from vaultopt.model.pole_catalogue import PoleCatalogue
+from vaultopt.model.takeoff import plant_summary
+from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem.types import Robust
 from vaultopt.reporting.compare import robust_rows, setup_change
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
-from vaultopt.reporting.text import dominant_sense, num, senses, torque_words
+from vaultopt.reporting.text import dominant_sense, num, plant_words, senses, torque_words
 from vaultopt.solve.limits_check import VERIFY_REL, check_limits
 from vaultopt.solve.robust import perturbed_profile, scenarios
 from vaultopt.solve.workflows import simulate_problem
@@ -382,6 +385,11 @@ def _limits_items(run: Run) -> list[str]:
              else "as given")
     items.append(f"Take-off: centre of mass of the arms moving at {math.hypot(vx, vy):.1f} m/s, "
                  f"{math.degrees(math.atan2(vy, -vx)):.0f}° above horizontal ({given}).")
+    loss = getattr(p.takeoff, "energy_loss", 0.0)
+    if loss:
+        words = plant_words(plant_summary(run.segments, x0, loss), p.athlete.mass)
+        items[-1] = (items[-1][:-2] + ", after the plant). " + words[0].upper() + words[1:]
+                     + ".")
     items.append(f"Pole: {pp.length:.2f} m long, bending stiffness {pp.stiffness:.0f} N m²"
                  + (f", axial spring {pp.axial_stiffness:.0f} N" if pp.axial_stiffness else "")
                  + ".")
@@ -468,6 +476,24 @@ SIMPLIFICATIONS = [
 ]
 
 
+def pole_paragraphs_html(summary: dict) -> list[str]:
+    """The report's lines on the pole: the conversion of a pole described as bought
+    (``pole_catalogue``, docs/pole.md) and the pole that would work when this one gives no
+    valid vault (``pole_suggestion``, solve/pole_choice.py)."""
+    e = html.escape
+    out = []
+    cat = summary.get("pole_catalogue")
+    if isinstance(cat, dict):
+        out.append(f"<p class='small'><b>Pole as bought:</b> "
+                   f"{e(PoleCatalogue.from_dict(cat).words())}.</p>")
+    sug = summary.get("pole_suggestion")
+    if isinstance(sug, dict) and sug.get("text"):
+        cls = "ok" if sug.get("found") else "bad"
+        out.append(f"<p><b>Which pole would work:</b> <span class='{cls}'>"
+                   f"{e(sug['text'])}</span>.</p>")
+    return out
+
+
 def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[dict],
                 figs: dict, technique_file: str = "technique.csv", rate: float = 100.0,
                 notes=()) -> str:
@@ -511,6 +537,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                  f"{num(bz[0], '.2f')} to {num(bz[1], '.2f')} m); release "
                  f"{run.release_time_s:.2f} s after "
                  f"take-off</span>{solver}</div></div>")
+    # the pole: as bought (its conversion) and, without a valid vault, which pole would work
+    parts += pole_paragraphs_html(run.summary)
     # figures
     parts.append("<div class='row figs'>")
     parts.append(f"<div><img alt='vault diagram' src='{_png_data_uri(figs['vault'])}'></div>")

@@ -54,7 +54,7 @@ import casadi as ca
 import numpy as np
 
 from vaultopt.model.pole import PoleProperties
-from vaultopt.model.takeoff import speed_angle, velocity
+from vaultopt.model.takeoff import plant, speed_angle, velocity
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem.types import Problem, Robust
 from vaultopt.solve import workflows as wf
@@ -227,7 +227,7 @@ class RobustNLP(Transcription):
                 sp = dataclasses.replace(
                     _spec(problem, np.full(nk, 1.0 / nk), elastic),
                     stiffness=problem.pole.stiffness * sc.stiffness_factor,
-                    x0=perturbed_takeoff(problem.takeoff_state, self.m.nq, sc),
+                    x0=perturbed_takeoff(problem.takeoff_state_before_plant, self.m.nq, sc),
                     interval_bounds=(EPS, o.T_max))
                 tr = call(Transcription, sp)
                 self.sigs[key] = _Signature(tr)
@@ -493,9 +493,10 @@ class _Signature:
 def _spec(problem: Problem, mesh, elastic=False) -> Spec:
     return Spec(model=wf.model_for(problem), stiffness=problem.pole.stiffness,
                 length=problem.pole.length, inv_axial=problem.pole.inv_axial,
-                x0=problem.takeoff_state, limits=problem.limits, opt=problem.optimisation,
+                x0=problem.takeoff_state_before_plant, limits=problem.limits,
+                opt=problem.optimisation,
                 release_chord_ratio=problem.simulation.release_chord_ratio, mesh=mesh,
-                elastic=elastic)
+                elastic=elastic, energy_loss=problem.takeoff.energy_loss)
 
 
 # ============================================================================ workflow
@@ -509,7 +510,12 @@ def _simulate_scenario(run: Run, problem: Problem, prof: TorqueProfile, sc: Scen
     the pole straightens when None): (profile, pole, x0, SimResult)."""
     pk = perturbed_profile(prof, sc)
     pole = perturbed_pole(problem.pole, sc)
-    x0 = perturbed_takeoff(problem.takeoff_state, len(problem.takeoff_state) // 2, sc)
+    # the speed perturbed before the plant, the pole phase after it (as the NLP)
+    xb = perturbed_takeoff(problem.takeoff_state_before_plant,
+                           len(problem.takeoff_state) // 2, sc)
+    nq = len(xb) // 2
+    x0 = np.concatenate([xb[:nq], np.asarray(plant(xb[nq:], problem.takeoff.energy_loss),
+                                             float).ravel()])
     t_max = max(problem.simulation.t_max, 1.5 * (release_time or T_hint))
     kw = dict(release_time=release_time) if release_time is not None else {}
     sim = run.simulate(torques=pk, pole=pole, x0=x0, t_max=t_max, **kw)
