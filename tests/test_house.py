@@ -7,8 +7,9 @@ import pytest
 from vaultopt.model.athlete import REIJNE2016_SEGMENTS, Chain, Segment
 from vaultopt.model.vault import VaultModel, state_names
 from vaultopt.problem import Limits, Optimisation, Simulation, problem_from_dict
-from vaultopt.problem.tables import (LIMITS, OBJECTIVE_TABLE, OPTIMISATION, SIMULATION,
+from vaultopt.problem.tables import (LIMITS, OBJECTIVE_TABLE, OPTIMISATION, ROBUST, SIMULATION,
                                      limit_keys)
+from vaultopt.problem.types import Robust
 from vaultopt.problem.validate import ProblemError
 from vaultopt.results.writing import takeoff_dict
 from vaultopt.solve.collocation import OBJECTIVE_TERMS
@@ -19,9 +20,11 @@ FOUR = (Segment("arms", 8.0, 0.3, 0.6, 0.3), Segment("trunk", 35.0, 1.5, 0.6, 0.
 
 def test_every_table_row_is_a_field_and_back():
     """The settings tables and the dataclasses hold the same settings with the same defaults."""
-    for table, cls in ((SIMULATION, Simulation), (OPTIMISATION, Optimisation)):
+    # Optimisation.robust is the sub-table [optimisation.robust] (its own table, ROBUST)
+    for table, cls, sub in ((SIMULATION, Simulation, set()),
+                            (OPTIMISATION, Optimisation, {"robust"}), (ROBUST, Robust, set())):
         fields = {f.name: f.default for f in dataclasses.fields(cls)}
-        assert set(fields) == {s.key for s in table}
+        assert set(fields) == {s.key for s in table} | sub
         for s in table:
             assert fields[s.key] == s.default, s.key
     lim_fields = {f.name for f in dataclasses.fields(Limits)}
