@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Regenerate every committed result from the shipped problem files:
+# Regenerate every committed result from the shipped problem files (the robust optimum of
+# reijne2016-robust takes up to 15 minutes on a loaded 2-core machine):
 #   bash results/regenerate.sh                      (VAULTOPT=.venv/bin/vaultopt to choose the CLI)
 # For each problems/<name>.toml: the optimum (results/<name>) and its coach export
 # (results/<name>-export); for a problem with a hand-tuned [torques] profile also that profile
@@ -53,6 +54,9 @@ done
 # thesis 7.3's numbers for the pole with a spring, measured on the hand-tuned vaults
 "${PYTHON:-python3}" problems/tools/spring_thesis_compare.py \
     --out results/reijne2016-spring-thesis.json > results/reijne2016-spring-thesis.md
+# the robust optimum beside the plain one (docs/optimisation.md, "The robust optimum")
+"$VAULTOPT" compare results/reijne2016-robust results/reijne2016 --labels robust,plain \
+    --out results/reijne2016-robust-vs-plain --force
 if [[ "${SKIP_SWEEPS:-}" == 1 ]]; then exit 0; fi
 "$VAULTOPT" sweep problems/reijne2016.toml --vary pole.stiffness=2222,2522,2822 \
     --technique both "${workers[@]}" --out results/reijne2016-sweep-stiffness "${force[@]}" --quiet

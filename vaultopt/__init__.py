@@ -39,6 +39,7 @@ from vaultopt.reporting.sweep_report import sweep
 from vaultopt.results import (Result, ResultError, check_out_dir, init_from_result, input_files,
                               load_result, replay, write_optimisation, write_simulation)
 from vaultopt.solve import optimise as solve_optimise
+from vaultopt.solve import robust as solve_robust
 from vaultopt.solve import pole_choice
 from vaultopt.solve.optimise import OptimiseResult
 from vaultopt.results.sweep_store import load_sweep
@@ -89,7 +90,7 @@ def simulate(problem: Problem, torques: TorqueProfile | None = None, **kwargs) -
 
 
 def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True,
-             choose_pole: bool = False) -> OptimiseResult:
+             choose_pole: bool = False, robust: bool = False) -> OptimiseResult:
     """The optimal technique: torques (and pole, take-off where ``[optimisation] free``) that
     give the highest vault within the problem's ``[limits]``, by direct collocation (Ipopt),
     verified by a forward re-simulation and refined where they disagree.
@@ -110,6 +111,10 @@ def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True,
         As ``vaultopt optimise`` does: when no verified valid vault is found with the given
         pole, solve again with the pole free near it and say which pole works, in
         ``result.pole_suggestion`` (``vaultopt.solve.pole_choice``; docs/optimisation.md).
+    robust : bool
+        The robust optimum over the scenarios of ``[optimisation.robust]`` (its defaults when the
+        problem has none; always when it has one): ``OptimiseResult.robust`` holds every
+        scenario (docs/optimisation.md, "The robust optimum").
 
     Returns
     -------
@@ -124,6 +129,8 @@ def optimise(problem: Problem, init=None, progress=None, diagnose: bool = True,
         init = init.path
     if isinstance(init, (str, os.PathLike)):
         init = init_from_result(init, problem)
+    if robust or problem.optimisation.robust is not None:
+        return solve_robust.optimise_robust(problem, init=init, progress=progress)
     if choose_pole:
         return pole_choice.optimise_choosing_pole(problem, init=init, progress=progress,
                                                   diagnose=diagnose)

@@ -202,6 +202,8 @@ def optimisation_solution(problem: Problem, res) -> dict:
     out.update({k: v for k, v in s.items() if k.endswith("_angle_release_rad")})
     out.update({k: s[k] for k in _SPRING_KEYS if k in s})   # a pole with a spring
     out["solver"] = res.stats
+    if getattr(res, "robust", None) is not None:   # a robust optimum (solve/robust.py)
+        out["robust"] = res.robust
     out["versions"] = store.versions()
     return out
 

@@ -136,6 +136,10 @@ class Spec:
     energy_loss: float = 0.0   # fraction of the kinetic energy lost at the plant (model.takeoff)
     spring: Spring | None = None   # the spring at the bottom of the pole (thesis ch. 7;
     #                                 structure: not in parameter_values)
+    #: robust scenarios (solve/robust.py): (lower, upper) bounds (s) of the N interval lengths,
+    #: which are then tied only by sum(H) = T here and to the shared torque knots by the caller;
+    #: None: H = T * mesh fractions (the plain NLP)
+    interval_bounds: tuple | None = None
 
 
 # ---------------------------------------------------------------------- the NLP's parameters
@@ -501,7 +505,11 @@ class Transcription:
         # interval lengths as variables tied to T: keeps T out of every collocation equation
         # (a dense Jacobian column that made derivative generation slow)
         fr = ca.DM(self.frac)
-        v["H"] = self._var("H", (N,), P["T_min"] * fr, P["T_max"] * fr, self.frac)
+        if self.spec.interval_bounds is None:
+            v["H"] = self._var("H", (N,), P["T_min"] * fr, P["T_max"] * fr, self.frac)
+        else:   # robust scenarios: lengths tied to the shared torque knots (solve/robust.py;
+            # the bounds are structure)
+            v["H"] = self._var("H", (N,), *self.spec.interval_bounds, self.frac)
         # a free design: a variable scaled by the problem's value; else the parameter itself
         v["B"] = (self._var("B", (1,), P["stiffness_bounds"][0], P["stiffness_bounds"][1],
                             P["B"])[0] if "stiffness" in free else P["B"])
@@ -619,8 +627,12 @@ class Transcription:
         for i in range(N):
             Sel[i, i * d:(i + 1) * d] = 1.0
         H, par = v["H"], v["par"]
-        self._con("mesh", H - v["T"] * ca.DM(self.frac), 0.0, 0.0, 1.0, "s", self.mesh_t[:-1],
-                  "interval length")
+        if self.spec.interval_bounds is None:
+            self._con("mesh", H - v["T"] * ca.DM(self.frac), 0.0, 0.0, 1.0, "s",
+                      self.mesh_t[:-1], "interval length")
+        else:   # robust scenarios: the caller ties the lengths to the torque knots
+            self._con("mesh", ca.sum1(H) - v["T"], 0.0, 0.0, 1.0, "s", 1.0,
+                      "interval lengths summing to the release time")
         hinv = 1.0 / ca.mtimes(H.T, self._sp(Sel))  # (1, nc)
         XDOT = (ca.mtimes(XM, self._sp(A)) + ca.mtimes(XC, self._sp(Bc))) * ca.repmat(hinv, nx, 1)
         cont = XM[:, 1:] - (XM[:, :-1] * self.D[0] + ca.mtimes(XC, self._sp(Dm)))
@@ -888,11 +900,15 @@ class Transcription:
         # tiny cost on P+ + P- removes the degenerate direction of the power split
         split = 1e-4 * ca.sum2(self.Wpos + self.Wneg) / 1000.0
         self.J = J + reg + split
+        self.J_objective = J    # the objective's own term and the regularisation, which
+        self.J_regularisation = reg + split   # solve/robust.py combines over its scenarios
+        self.violation = ca.MX(0.0)
         if self.spec.elastic:
             # feasibility phase: the weighted l1 sum of the limits' violations (exact penalty,
             # Nocedal & Wright 2006, 17.2; "elastic mode" as in SNOPT, Gill, Murray & Saunders,
             # SIAM Review 47, 2005), with the objective as a small tie-breaker
             viol = sum(ELASTIC_WEIGHTS.get(n, 1.0) * s for n, s in self._slacks)
+            self.violation = viol
             self.J = viol + 1e-3 * self.J
 
     def _assemble(self, v):

@@ -65,6 +65,7 @@ class OptimiseResult:
     solver_log: str = ""     #: what IDAS / Ipopt wrote on the C-level stderr (never shown)
     #: which pole would work, when this one gives no valid vault (solve/pole_choice.py)
     pole_suggestion: dict | None = None
+    robust: dict | None = None   #: the robust optimum's scenarios (solve/robust.py), or None
 
     @property
     def resimulated_peak_height_m(self):
@@ -703,3 +704,11 @@ def _solution_columns(tr: Transcription, sol: dict) -> dict:
     for j in range(m.nu):
         cols[f"P{j + 1}_W"] = P[order, j]
     return cols
+
+
+# public names for solve/robust.py: the robust optimum reuses this module's run (caps, the
+# captured stderr), its interrupt-checked calls and its re-simulation checks
+Run = _Run
+call = _call
+solution_columns = _solution_columns
+check_release_chord = _check_release_chord
