@@ -35,7 +35,7 @@ SMALL = {"torque_scale": 0.0, "time_shift": 0.005}
 NINE = {"torque_scale": 0.01, "time_shift": 0.005}
 
 
-def _small(robust=SMALL, mesh=6, refinements=1):
+def _small(robust=SMALL, mesh=8, refinements=1):
     d = load_problem(REF).to_dict()
     d["optimisation"].update(mesh_intervals=mesh, max_refinements=refinements,
                              time_limit=900.0)
@@ -174,7 +174,8 @@ def _check_scenarios(res, n):
 def test_small_robust_optimum_scenario_by_scenario(small):
     p, res = small
     _check_scenarios(res, 3)
-    # measured (mesh 6 -> 9, one knot-grid solve): every scenario valid and verified
+    # measured (mesh 8 -> 11, one knot-grid solve of 63 iterations, 36 s in all under load):
+    # every scenario valid and verified
     assert res.converged and res.stats["verified"] and res.robust["all_valid"], res.message
     assert [e["case"] for e in res.robust["scenarios"]] == ["nominal", "shift -5 ms",
                                                             "shift +5 ms"]
@@ -227,7 +228,7 @@ def test_solution_json_and_cli(tmp_path, small, capsys):
     d["optimisation"].update(mesh_intervals=3, max_refinements=0)
     prob = tmp_path / "tiny.toml"
     prob.write_text(problem_from_dict(d).to_toml())
-    code = main(["optimise", str(prob), "--robust", "--quiet", "--time-limit", "30",
+    code = main(["optimise", str(prob), "--robust", "--quiet", "--time-limit", "15",
                  "--out", str(tmp_path / "c")])
     text = capsys.readouterr().out
     assert "robust optimum (worst over 9 scenarios)" in text and "plain optimum:" in text

@@ -830,14 +830,19 @@ class Transcription:
         XE, UE = self._between["XE"], self._between["UE"]
         XM, UM = pts["XM"], pts["UM"]
         k = nu - 1
-        PM = ca.vertcat(*[UM[jj, :] * XM[nq + 2 + jj, :] for jj in range(1, nu)])   # (k, N+1)
+        # the mesh points the rule uses: all but the last when the interval's end is a
+        # collocation point (Radau); a split there would be a free direction of the NLP (P+ and
+        # P- rising together at no cost: measured, Ipopt steps of 1e5 and 1176 iterations of
+        # the robust NLP, solve/robust.py)
+        nm = N if end_is_col else N + 1
+        PM = ca.vertcat(*[UM[jj, :nm] * XM[nq + 2 + jj, :nm] for jj in range(1, nu)])  # (k, nm)
         PE = ca.vertcat(*[UE[jj, :] * XE[nq + 2 + jj, :] for jj in range(1, nu)])   # (k, N ne)
-        Ppm = self._var("P_pos_mesh", (N + 1, k), 0.0, np.inf, 1000.0)
-        Pnm = self._var("P_neg_mesh", (N + 1, k), 0.0, np.inf, 1000.0)
+        Ppm = self._var("P_pos_mesh", (nm, k), 0.0, np.inf, 1000.0)
+        Pnm = self._var("P_neg_mesh", (nm, k), 0.0, np.inf, 1000.0)
         Ppe = self._var("P_pos_between", (N * ne, k), 0.0, np.inf, 1000.0)
         Pne = self._var("P_neg_between", (N * ne, k), 0.0, np.inf, 1000.0)
         self._con("power_split_mesh", PM - (Ppm.T - Pnm.T), 0.0, 0.0, 1000.0, "W",
-                  np.repeat(self.mesh_t, k), "joint power split")
+                  np.repeat(self.mesh_t[:nm], k), "joint power split")
         self._con("power_split_between", PE - (Ppe.T - Pne.T), 0.0, 0.0, 1000.0, "W",
                   np.repeat(self._between["te"], k), "joint power split")
         # per interval: h_i (w0 P(mesh i) + sum w_c P(col) + sum w_e P(between) [+ w1 P(mesh i+1)])

@@ -71,6 +71,14 @@ log = logging.getLogger(__name__)
 EPS = 2e-3          #: s, the shortest collocation interval of a scenario (release after a knot)
 NEARLY_FEASIBLE = 1e-3   #: scaled violation of a timed-out solve worth continuing
 EDGE = 1e-5         #: s, a release this close to its segment's edge moves to the next segment
+#: Ipopt options of the robust NLP. MUMPS's pivot tolerance raised from Ipopt's 1e-6: the
+#: scenarios are near copies of each other (the same dynamics, nearly the same states), and
+#: with small pivots the factorisation of their KKT system was inaccurate enough that Ipopt
+#: corrected its inertia at nearly every iteration (lg(rg) -2..1, also with a limited-memory
+#: Hessian, which rules out the curvature) and crept to the optimum with short steps. Measured on
+#: the 3-scenario test case (shift -/+5 ms, 9 knot intervals): 736 iterations (212 s, under
+#: load) at 1e-6, 37 iterations (4.8 s) at 1e-3, the same optimum within 1 cm.
+IPOPT_OPTIONS = {"mumps_pivtol": 1e-3}
 MAX_RELAYOUTS = 1   #: re-solves with the releases moved to other knot segments (measured: a
 #: second move can undo the first, a release that wants to sit on a knot)
 
@@ -344,6 +352,10 @@ class RobustNLP(Transcription):
         self.g_f = ca.Function("g", [W], [self.g])
         self.obj_f = ca.Function("objectives", [W], [ca.vertcat(*objs)])
         self.sizes = sizes
+
+    def solve(self, w0, options=None, **kw):
+        """Transcription.solve with the robust NLP's Ipopt options (``IPOPT_OPTIONS``)."""
+        return super().solve(w0, options={**IPOPT_OPTIONS, **(options or {})}, **kw)
 
     def sigs_of(self, tr):
         return next(s for s in self.sigs.values() if s.tr is tr)
