@@ -35,7 +35,7 @@ SMALL = {"torque_scale": 0.0, "time_shift": 0.005}
 NINE = {"torque_scale": 0.01, "time_shift": 0.005}
 
 
-def _small(robust=SMALL, mesh=8, refinements=1):
+def _small(robust=SMALL, mesh=8, refinements=0):
     d = load_problem(REF).to_dict()
     d["optimisation"].update(mesh_intervals=mesh, max_refinements=refinements,
                              time_limit=900.0)
@@ -174,8 +174,8 @@ def _check_scenarios(res, n):
 def test_small_robust_optimum_scenario_by_scenario(small):
     p, res = small
     _check_scenarios(res, 3)
-    # measured (mesh 8 -> 11, one knot-grid solve of 63 iterations, 36 s in all under load):
-    # every scenario valid and verified
+    # measured (mesh 8, one knot-grid solve of 51 iterations, 24 s in all under load): every
+    # scenario valid and verified
     assert res.converged and res.stats["verified"] and res.robust["all_valid"], res.message
     assert [e["case"] for e in res.robust["scenarios"]] == ["nominal", "shift -5 ms",
                                                             "shift +5 ms"]
@@ -238,3 +238,27 @@ def test_solution_json_and_cli(tmp_path, small, capsys):
     assert sol["robust"]["settings"] == {"torque_scale": 0.05, "time_shift_s": 0.02,
                                          "stiffness_scale": 0.0, "speed_shift_mps": 0.0}
     assert code == (0 if sol["converged"] else 1)
+
+
+def test_no_power_split_variable_is_free():
+    """Every split variable of the joint powers (P+ and P- at the collocation, mesh and
+    between points) carries the small split cost, so none is a free direction of the NLP (a
+    split at the last mesh point of a Radau mesh, unused by the work rule, was one: Ipopt
+    stepped along it to 1e8 W and the robust NLP took 1176 iterations)."""
+    from vaultopt.solve.collocation import Transcription
+    p = _small(mesh=4)
+    for scheme in ("radau", "legendre"):
+        d = p.to_dict()
+        d["optimisation"]["scheme"] = scheme
+        q = problem_from_dict(d)
+        tr = Transcription(rb._spec(q, None))
+        w = ca.DM.ones(tr.w.shape[0])
+        grad = ca.Function("g", [tr.w, tr.p_sym], [ca.gradient(tr.J, tr.w)])(w, tr.p)
+        grad = np.asarray(grad).ravel()
+        off = 0
+        for v in tr._vars:
+            n = int(np.prod(v["shape"]))
+            if v["name"].startswith(("P_pos", "P_neg")):
+                assert np.all(np.abs(grad[off:off + n]) > 0), (scheme, v["name"])
+            off += n
+        assert off == tr.w.shape[0]

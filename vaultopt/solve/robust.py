@@ -79,6 +79,13 @@ EDGE = 1e-5         #: s, a release this close to its segment's edge moves to th
 #: the 3-scenario test case (shift -/+5 ms, 9 knot intervals): 736 iterations (212 s, under
 #: load) at 1e-6, 37 iterations (4.8 s) at 1e-3, the same optimum within 1 cm.
 IPOPT_OPTIONS = {"mumps_pivtol": 1e-3}
+#: How far inside omega_max the robust NLP keeps every angular velocity (a fraction). The
+#: scenarios push the wrist rate at release onto its limit, and there the re-simulation differs
+#: most from the collocation (near the straight pole the wrist rate rises like 1/sqrt(L - l):
+#: small state errors are amplified); the verification allows 1 % (limits_check.VERIFY_REL).
+#: Measured without it: -10.2 rad/s re-simulated against the NLP's -10 (3 scenarios, mesh 8)
+#: and -10.4 to -10.56 (9 scenarios at a third of the default perturbations, mesh 8).
+OMEGA_MARGIN = 0.06
 MAX_RELAYOUTS = 1   #: re-solves with the releases moved to other knot segments (measured: a
 #: second move can undo the first, a release that wants to sit on a knot)
 
@@ -514,9 +521,13 @@ class _Signature:
 
 
 def _spec(problem: Problem, mesh, elastic=False) -> Spec:
+    # the angular-velocity limit OMEGA_MARGIN inside its bound in the NLP (verification: the
+    # problem's own limit)
+    lim = dataclasses.replace(problem.limits,
+                              omega_max=problem.limits.omega_max * (1.0 - OMEGA_MARGIN))
     return Spec(model=wf.model_for(problem), stiffness=problem.pole.stiffness,
                 length=problem.pole.length, inv_axial=problem.pole.inv_axial,
-                x0=problem.takeoff_state_before_plant, limits=problem.limits,
+                x0=problem.takeoff_state_before_plant, limits=lim,
                 opt=problem.optimisation,
                 release_chord_ratio=problem.simulation.release_chord_ratio, mesh=mesh,
                 elastic=elastic, energy_loss=problem.takeoff.energy_loss,
