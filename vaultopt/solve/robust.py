@@ -68,6 +68,9 @@ from vaultopt.solve.simulate import OUTCOMES
 
 log = logging.getLogger(__name__)
 
+#: s, the lower bound of a scenario's interval lengths (they are tied to the knots; the first
+#: interval of a later profile is its shift, which the continuation makes small)
+H_MIN = 1e-4
 EPS = 2e-3          #: s, the shortest collocation interval of a scenario (release after a knot)
 NEARLY_FEASIBLE = 1e-3   #: scaled violation of a timed-out solve worth continuing
 EDGE = 1e-5         #: s, a release this close to its segment's edge moves to the next segment
@@ -86,6 +89,8 @@ IPOPT_OPTIONS = {"mumps_pivtol": 1e-3}
 #: Measured without it: -10.2 rad/s re-simulated against the NLP's -10 (3 scenarios, mesh 8)
 #: and -10.4 to -10.56 (9 scenarios at a third of the default perturbations, mesh 8).
 OMEGA_MARGIN = 0.06
+#: the steps of the continuation in the size of the perturbations (``_continuation``)
+CONTINUATION = (1 / 3, 2 / 3)
 MAX_RELAYOUTS = 1   #: re-solves with the releases moved to other knot segments (measured: a
 #: second move can undo the first, a release that wants to sit on a knot)
 
@@ -249,7 +254,7 @@ class RobustNLP(Transcription):
                     _spec(problem, np.full(nk, 1.0 / nk), elastic),
                     stiffness=problem.pole.stiffness * sc.stiffness_factor,
                     x0=perturbed_takeoff(problem.takeoff_state_before_plant, self.m.nq, sc),
-                    interval_bounds=(EPS, o.T_max))
+                    interval_bounds=(H_MIN, o.T_max))
                 tr = call(Transcription, sp, reuse=False)   # its own numbers, kept
                 self.sigs[key] = _Signature(tr)
             self.trs.append(self.sigs[key].tr)
@@ -723,6 +728,8 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
     nominal_cols = plain.sim.columns
     guesses = _guesses(run, problem, scs, prof, T0, nominal_cols)
     notes, history = [], []
+    prof, h, guesses, continuation = _continuation(run, problem, robust, names, scs, prof, h,
+                                                   guesses)
     layouts = None
     nlp = None
     kept = None    # (nlp, out, entries, sims, how) of the last converged, evaluated solve
@@ -819,7 +826,7 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
                  nlp_worst_height_m=nlp_heights["worst_height_m"],
                  knots=dict(n_knots=nlp.n_p + 1, spacing_s=nlp.split(w)[0],
                             release_segments=[lay.j for lay in nlp.layouts]),
-                 verified=bool(verified), history=history,
+                 verified=bool(verified), history=history, continuation=continuation,
                  plain=dict(peak_height_m=plain.peak_height_m,
                             resimulated_peak_height_m=plain.resimulated_peak_height_m,
                             valid=bool(plain.valid), release_time_s=T0, scenarios=plain_rob,
@@ -842,6 +849,47 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
                           peak_x_m=float(rep0[1]), sim=sim0, stats=stats, violations=viol,
                           nlp=dict(Wpos=np.asarray(rep0[2]).ravel().tolist()),
                           solver_log="".join(run.stderr), robust=block)
+
+
+def scaled_robust(robust: Robust, fraction: float) -> Robust:
+    """``robust`` with every perturbation x ``fraction`` (the steps of the continuation)."""
+    return dataclasses.replace(robust, torque_scale=robust.torque_scale * fraction,
+                               time_shift=robust.time_shift * fraction,
+                               stiffness_scale=robust.stiffness_scale * fraction,
+                               speed_shift=robust.speed_shift * fraction)
+
+
+def _continuation(run, problem, robust, names, scs, prof, h, guesses):
+    """Continuation in the size of the perturbations: the robust NLP solved with every
+    perturbation x CONTINUATION[0], then x CONTINUATION[1], ..., each from the solution before
+    (its profile, knot spacing and every scenario's states); the full problem then starts from
+    the last converged step. Measured on the defaults (mesh 8): the full problem from the plain
+    optimum ended Infeasible_Problem_Detected after 341 iterations (378 s under load); a
+    third of the perturbations converged in 69 iterations (24 s). A failed step ends the
+    continuation (the full problem starts from the step before). Returns (profile, h, guesses,
+    record of the steps)."""
+    record = []
+    for frac in CONTINUATION:
+        if run.expired():
+            break
+        scs_a = scenarios(scaled_robust(robust, frac), names)
+        g_a = [(c, perturbed_profile(prof, sc), T) for (c, _, T), sc in zip(guesses, scs_a)]
+        nlp, w0 = _build(run, problem, scs_a, prof, h, g_a)
+        out = run.solve(nlp, w0, f"robust, perturbations x {frac:.2g}", share=0.5)
+        step = dict(fraction=frac, status=out["status"], iterations=out["iterations"],
+                    nlp_worst_height_m=None)
+        record.append(step)
+        if not out["success"]:
+            log.info("continuation: perturbations x %.2g did not converge (%s); the full problem "
+                     "starts from the step before", frac, out["status"])
+            break
+        step["nlp_worst_height_m"] = float(call(nlp.report_f, out["w"]))
+        g = _scenario_guesses(nlp, out["w"])
+        prof, h = nlp.profile(out["w"]), nlp.split(out["w"])[0]
+        guesses = [(c, perturbed_profile(prof, sc), T) for (c, _, T), sc in zip(g, scs)]
+        log.info("continuation: perturbations x %.2g converged (%d iterations), worst case "
+                 "%.3f m (NLP)", frac, out["iterations"], step["nlp_worst_height_m"])
+    return prof, h, guesses, record
 
 
 def _feasibility(run, problem, scs, nlp, guesses, prof, h, first):
