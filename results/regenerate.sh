@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Regenerate every committed result from the shipped problem files (the robust optimum of
-# reijne2016-robust takes up to 15 minutes on a loaded 2-core machine):
+# reijne2016-robust takes up to its 1200 s time limit on a loaded 2-core machine):
 #   bash results/regenerate.sh                      (VAULTOPT=.venv/bin/vaultopt to choose the CLI)
 # For each problems/<name>.toml: the optimum (results/<name>) and its coach export
 # (results/<name>-export); for a problem with a hand-tuned [torques] profile also that profile
@@ -35,6 +35,8 @@ force=(--force)
 if [[ "${SWEEP_RESUME:-}" == 1 ]]; then force=(); fi
 for prob in problems/*.toml; do
     name=$(basename "$prob" .toml)
+    # the robust optimum: its own steps below (after results/reijne2016 exists)
+    if [[ "$name" == reijne2016-robust ]]; then continue; fi
     # a problem without a valid vault (some spring runs) still writes its closest vault
     "$VAULTOPT" optimise "$prob" --out "results/$name" --force --quiet \
         || echo "regenerate.sh: $name: no valid vault (the closest one is written)" >&2
@@ -54,9 +56,17 @@ done
 # thesis 7.3's numbers for the pole with a spring, measured on the hand-tuned vaults
 "${PYTHON:-python3}" problems/tools/spring_thesis_compare.py \
     --out results/reijne2016-spring-thesis.json > results/reijne2016-spring-thesis.md
-# the robust optimum beside the plain one (docs/optimisation.md, "The robust optimum")
+# the robust optimum (docs/optimisation.md, "The robust optimum"), beside the plain one (compare
+# and the coach report, PNG figures only), and its robustness to perturbations not in its
+# scenario set (bench/robust_offset.py: torques -/+3 % and -/+8 %, the profile -/+10 ms)
+"$VAULTOPT" optimise problems/reijne2016-robust.toml --out results/reijne2016-robust --force \
+    --quiet || echo "regenerate.sh: reijne2016-robust: no robust optimum (the closest is written)" >&2
 "$VAULTOPT" compare results/reijne2016-robust results/reijne2016 --labels robust,plain \
-    --out results/reijne2016-robust-vs-plain --force
+    --out results/reijne2016-robust-vs-plain --vector none --force
+"$VAULTOPT" export results/reijne2016-robust results/reijne2016 --labels robust,plain \
+    --out results/reijne2016-robust-export --vector none --no-animation --force --quiet
+"${PYTHON:-python3}" bench/robust_offset.py results/reijne2016-robust results/reijne2016 \
+    --csv results/reijne2016-robust-offset.csv > /dev/null
 if [[ "${SKIP_SWEEPS:-}" == 1 ]]; then exit 0; fi
 "$VAULTOPT" sweep problems/reijne2016.toml --vary pole.stiffness=2222,2522,2822 \
     --technique both "${workers[@]}" --out results/reijne2016-sweep-stiffness "${force[@]}" --quiet

@@ -45,8 +45,11 @@ def _small(robust=SMALL, mesh=8, refinements=0):
 
 @pytest.fixture(scope="module")
 def small():
+    """The small case with one continuation step (x 1/2) instead of three (test time)."""
     p = _small()
-    return p, rb.optimise_robust(p)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(rb, "CONTINUATION", (0.5,))
+        return p, rb.optimise_robust(p)
 
 
 # ============================================================================ settings
@@ -127,10 +130,13 @@ def test_layout_puts_the_mesh_on_the_shifted_knots():
 def test_combined_derivatives_match_casadi():
     """The Jacobian and the Hessian of the Lagrangian assembled from each signature's SX
     derivatives (block diagonal) and the links' agree with CasADi's MX derivatives of the
-    whole NLP, at a start point and random multipliers."""
+    whole NLP, at a start point and random multipliers (4 scenarios: every kind of link and
+    both signatures)."""
     p = _small(NINE, mesh=3, refinements=0)
     run = Run(p, None, 300, 200)
     scs = rb.scenarios(p.optimisation.robust, wf.model_for(p).joint_names)
+    # every kind of link: the nominal, a scaled joint, the earlier and the later profile
+    scs = [scs[0], scs[1], scs[-2], scs[-1]]
     plain = optimise(p, diagnose=False)
     h = plain.T / 2.5
     prof = TorqueProfile(np.arange(5) * h, rb._resample(plain.profile, h, 5))
@@ -179,6 +185,18 @@ def test_small_robust_optimum_scenario_by_scenario(small):
     assert res.converged and res.stats["verified"] and res.robust["all_valid"], res.message
     assert [e["case"] for e in res.robust["scenarios"]] == ["nominal", "shift -5 ms",
                                                             "shift +5 ms"]
+    # the continuation step (the profile -/+2.5 ms) converged and was verified on its own
+    (c,) = res.robust["continuation"]
+    assert c["fraction"] == 0.5 and c["status"] == "Solve_Succeeded" and c["verified"]
+    assert c["all_valid"] and c["worst_resimulated_m"] >= res.robust["worst_height_m"] - 0.01
+
+
+def test_scaled_robust_and_words():
+    r = rb.scaled_robust(Robust(), 0.5)
+    assert r.torque_scale == pytest.approx(0.025) and r.time_shift == pytest.approx(0.01)
+    assert rb._settings_words(r) == "torques -/+2.5 %, the profile -/+10 ms"
+    names = ["wrist", "shoulder"]
+    assert [s.case for s in rb.scenarios(r, names)][-1] == "shift +10 ms"
 
 
 @pytest.mark.slow

@@ -90,7 +90,7 @@ IPOPT_OPTIONS = {"mumps_pivtol": 1e-3}
 #: and -10.4 to -10.56 (9 scenarios at a third of the default perturbations, mesh 8).
 OMEGA_MARGIN = 0.06
 #: the steps of the continuation in the size of the perturbations (``_continuation``)
-CONTINUATION = (1 / 3, 2 / 3)
+CONTINUATION = (1 / 3, 1 / 2, 2 / 3)
 MAX_RELAYOUTS = 1   #: re-solves with the releases moved to other knot segments (measured: a
 #: second move can undo the first, a release that wants to sit on a knot)
 
@@ -689,7 +689,7 @@ def _heights(entries, key="resimulated_peak_height_m") -> dict:
 
 
 #: the robust NLP's Ipopt iteration cap per solve, in units of ``optimisation.max_iter``
-ITER_FACTOR = 4
+ITER_FACTOR = 1
 
 
 def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, progress=None,
@@ -713,9 +713,9 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
                  max_iter=max_iter)
     run.solves += [dict(s, what=f"plain optimum: {s['what']}") for s in plain.stats["solves"]]
     T0 = float(plain.T)
-    # the coupled scenarios take more iterations than one vault: the robust solves get
-    # ITER_FACTOR times the per-solve cap (measured: the small 3-scenario case of the tests
-    # converges in 493-520 iterations, against 59 for the plain optimum)
+    # the robust solves get ITER_FACTOR times the per-solve cap (measured since the free
+    # power-split direction and the pivot tolerance were fixed: 37-89 iterations for a
+    # converging robust solve, 3 and 9 scenarios, mesh 8-9; 341 for the failed full set)
     run.max_iter *= ITER_FACTOR
     plain_rob = robustness_of(run, problem, plain.profile, scs, T0)
     log.info("plain optimum %.3f m; its scenarios: %s", plain.peak_height_m,
@@ -818,6 +818,15 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
                    if run.cap == "time" else
                    f"no robust optimum: Ipopt did not converge ({out['status']})")
         msg += nlp.violations(w)
+    if not (converged and heights["all_valid"]):
+        ok = [c for c in continuation if c.get("verified")]
+        if ok:
+            c = ok[-1]
+            r = scaled_robust(robust, c["fraction"])
+            msg.append(f"every scenario a valid, verified vault up to the perturbations x "
+                       f"{c['fraction']:.2g} ({_settings_words(r)}): worst case "
+                       f"{c['worst_resimulated_m']:.3f} m ({c['worst_case']}), nominal "
+                       f"{c['nominal_resimulated_m']:.3f} m")
     block = dict(objective=nlp.objective,
                  settings=dict(torque_scale=robust.torque_scale, time_shift_s=robust.time_shift,
                                stiffness_scale=robust.stiffness_scale,
@@ -849,6 +858,20 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
                           peak_x_m=float(rep0[1]), sim=sim0, stats=stats, violations=viol,
                           nlp=dict(Wpos=np.asarray(rep0[2]).ravel().tolist()),
                           solver_log="".join(run.stderr), robust=block)
+
+
+def _settings_words(r: Robust) -> str:
+    """The perturbations of ``r`` in words ("torques -/+2.5 %, the profile -/+10 ms")."""
+    out = []
+    if r.torque_scale > 0:
+        out.append(f"torques -/+{r.torque_scale * 100:.3g} %")
+    if r.time_shift > 0:
+        out.append(f"the profile -/+{r.time_shift * 1000:.3g} ms")
+    if r.stiffness_scale > 0:
+        out.append(f"pole stiffness -/+{r.stiffness_scale * 100:.3g} %")
+    if r.speed_shift > 0:
+        out.append(f"take-off speed -/+{r.speed_shift:.3g} m/s")
+    return ", ".join(out)
 
 
 def scaled_robust(robust: Robust, fraction: float) -> Robust:
@@ -884,11 +907,20 @@ def _continuation(run, problem, robust, names, scs, prof, h, guesses):
                      "starts from the step before", frac, out["status"])
             break
         step["nlp_worst_height_m"] = float(call(nlp.report_f, out["w"]))
+        # re-simulated, as the final answer is: the largest perturbations survived so far
+        entries, _ = _evaluate(run, problem, nlp, out["w"])
+        hs = _heights(entries)
+        step.update(all_valid=hs["all_valid"], verified=all(e.get("verified") for e in entries),
+                    worst_resimulated_m=hs["worst_height_m"], worst_case=hs["worst_case"],
+                    nominal_resimulated_m=hs["nominal_height_m"])
         g = _scenario_guesses(nlp, out["w"])
         prof, h = nlp.profile(out["w"]), nlp.split(out["w"])[0]
         guesses = [(c, perturbed_profile(prof, sc), T) for (c, _, T), sc in zip(g, scs)]
         log.info("continuation: perturbations x %.2g converged (%d iterations), worst case "
-                 "%.3f m (NLP)", frac, out["iterations"], step["nlp_worst_height_m"])
+                 "%.3f m (NLP), re-simulated %s", frac, out["iterations"],
+                 step["nlp_worst_height_m"],
+                 "every scenario valid" if hs["all_valid"] else "NOT valid: "
+                 + ", ".join(hs["invalid"]))
     return prof, h, guesses, record
 
 
