@@ -36,7 +36,7 @@ if [[ "${SWEEP_RESUME:-}" == 1 ]]; then force=(); fi
 for prob in problems/*.toml; do
     name=$(basename "$prob" .toml)
     # the robust optimum: its own steps below (after results/reijne2016 exists)
-    if [[ "$name" == reijne2016-robust ]]; then continue; fi
+    if [[ "$name" == reijne2016-robust* ]]; then continue; fi
     # a problem without a valid vault (some spring runs) still writes its closest vault
     "$VAULTOPT" optimise "$prob" --out "results/$name" --force --quiet \
         || echo "regenerate.sh: $name: no valid vault (the closest one is written)" >&2
@@ -59,14 +59,18 @@ done
 # the robust optimum (docs/optimisation.md, "The robust optimum"), beside the plain one (compare
 # and the coach report, PNG figures only), and its robustness to perturbations not in its
 # scenario set (bench/robust_offset.py: torques -/+3 % and -/+8 %, the profile -/+10 ms)
-"$VAULTOPT" optimise problems/reijne2016-robust.toml --out results/reijne2016-robust --force \
-    --quiet || echo "regenerate.sh: reijne2016-robust: no robust optimum (the closest is written)" >&2
-"$VAULTOPT" compare results/reijne2016-robust results/reijne2016 --labels robust,plain \
-    --out results/reijne2016-robust-vs-plain --vector none --force
-"$VAULTOPT" export results/reijne2016-robust results/reijne2016 --labels robust,plain \
-    --out results/reijne2016-robust-export --vector none --no-animation --force --quiet
-"${PYTHON:-python3}" bench/robust_offset.py results/reijne2016-robust results/reijne2016 \
-    --csv results/reijne2016-robust-offset.csv > /dev/null
+# (reijne2016-robust: the defaults, no valid profile found, the closest is written;
+# reijne2016-robust-half: half the perturbations, a verified robust optimum)
+for name in reijne2016-robust reijne2016-robust-half; do
+    "$VAULTOPT" optimise "problems/$name.toml" --out "results/$name" --force --quiet \
+        || echo "regenerate.sh: $name: no robust optimum (the closest is written)" >&2
+    "$VAULTOPT" compare "results/$name" results/reijne2016 --labels robust,plain \
+        --out "results/$name-vs-plain" --vector none --force
+    "$VAULTOPT" export "results/$name" results/reijne2016 --labels robust,plain \
+        --out "results/$name-export" --vector none --no-animation --force --quiet
+    "${PYTHON:-python3}" bench/robust_offset.py "results/$name" results/reijne2016 \
+        --csv "results/$name-offset.csv" > /dev/null
+done
 if [[ "${SKIP_SWEEPS:-}" == 1 ]]; then exit 0; fi
 "$VAULTOPT" sweep problems/reijne2016.toml --vary pole.stiffness=2222,2522,2822 \
     --technique both "${workers[@]}" --out results/reijne2016-sweep-stiffness "${force[@]}" --quiet

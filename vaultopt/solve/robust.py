@@ -91,6 +91,9 @@ IPOPT_OPTIONS = {"mumps_pivtol": 1e-3}
 OMEGA_MARGIN = 0.06
 #: the steps of the continuation in the size of the perturbations (``_continuation``)
 CONTINUATION = (1 / 3, 1 / 2, 2 / 3)
+#: the share of the time left that one continuation step may take (measured: a failing step,
+#: x 2/3 of the defaults, took 578 s for 66 iterations; a converging one 20-45 s)
+STEP_SHARE = 0.25
 MAX_RELAYOUTS = 1   #: re-solves with the releases moved to other knot segments (measured: a
 #: second move can undo the first, a release that wants to sit on a knot)
 
@@ -730,6 +733,7 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
     notes, history = [], []
     prof, h, guesses, continuation = _continuation(run, problem, robust, names, scs, prof, h,
                                                    guesses)
+    stuck = bool(continuation) and continuation[-1]["nlp_worst_height_m"] is None
     layouts = None
     nlp = None
     kept = None    # (nlp, out, entries, sims, how) of the last converged, evaluated solve
@@ -740,6 +744,18 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
             log.info(f"robust NLP: {len(scs)} scenarios, {nlp.n_p} knot intervals of "
                      f"{h * 1000:.1f} ms, {nlp.w.shape[0]} variables, {nlp.g.shape[0]} "
                      "constraints")
+            if attempt == 0 and relayouts == 0 and stuck:
+                # a smaller set already failed: straight to the feasibility phase of the full
+                # set (which solves the problem itself when it finds every slack zero);
+                # measured, the direct solve after a failed x 2/3 step ran 484 s without a
+                # verdict and left the feasibility phase 42 s
+                log.info("a continuation step failed: the full set goes to its feasibility "
+                         "phase")
+                out = dict(w=w0, success=False, iterations=0,
+                           status="Not_Solved (a smaller perturbation set failed)",
+                           constraint_violation=call(nlp.max_violation, w0),
+                           n_variables=int(nlp.w.shape[0]), n_constraints=int(nlp.g.shape[0]))
+                break
             out = run.solve(nlp, w0, "robust" if attempt == 0 else "robust, finer knots",
                             share=FIRST_SOLVE_SHARE if attempt == 0 and relayouts == 0 else 1.0)
             if not out["success"]:
@@ -819,11 +835,11 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
                    f"no robust optimum: Ipopt did not converge ({out['status']})")
         msg += nlp.violations(w)
     if not (converged and heights["all_valid"]):
-        ok = [c for c in continuation if c.get("verified")]
+        ok = [c for c in continuation if c.get("all_valid")]
         if ok:
             c = ok[-1]
             r = scaled_robust(robust, c["fraction"])
-            msg.append(f"every scenario a valid, verified vault up to the perturbations x "
+            msg.append(f"every scenario a valid vault (re-simulated) up to the perturbations x "
                        f"{c['fraction']:.2g} ({_settings_words(r)}): worst case "
                        f"{c['worst_resimulated_m']:.3f} m ({c['worst_case']}), nominal "
                        f"{c['nominal_resimulated_m']:.3f} m")
@@ -898,7 +914,7 @@ def _continuation(run, problem, robust, names, scs, prof, h, guesses):
         scs_a = scenarios(scaled_robust(robust, frac), names)
         g_a = [(c, perturbed_profile(prof, sc), T) for (c, _, T), sc in zip(guesses, scs_a)]
         nlp, w0 = _build(run, problem, scs_a, prof, h, g_a)
-        out = run.solve(nlp, w0, f"robust, perturbations x {frac:.2g}", share=0.5)
+        out = run.solve(nlp, w0, f"robust, perturbations x {frac:.2g}", share=STEP_SHARE)
         step = dict(fraction=frac, status=out["status"], iterations=out["iterations"],
                     nlp_worst_height_m=None)
         record.append(step)
