@@ -950,18 +950,27 @@ def _feasibility(run, problem, scs, nlp, guesses, prof, h, first):
     # solve had come closer to every limit than the start
     guesses = _scenario_guesses(nlp, first["w"])
     prof, h = nlp.profile(first["w"]), nlp.split(first["w"])[0]
+    done = None    # the last converged feasibility solve: (elastic NLP, its output)
     for _ in range(MAX_RELAYOUTS + 1):
         el, w0 = _build(run, problem, scs, prof, h, guesses, elastic=True, layouts=layouts)
         if run.expired():
-            return first, "failed", [], nlp
+            break
         oe = run.solve(el, w0, "robust feasibility phase (least violation over the scenarios)")
         if not oe["success"]:
-            return first, "failed", [f"the feasibility phase failed too ({oe['status']})"], nlp
+            if done is None:
+                return first, "failed", [f"the feasibility phase failed too ({oe['status']})"], nlp
+            break   # with a release moved it failed (measured: timed out): the one before stays
+        done = (el, oe)
         new = _relayout(el, oe["w"])
         if new is None or run.expired():
             break
         layouts, guesses = new, _scenario_guesses(el, oe["w"])
         prof, h = el.profile(oe["w"]), el.split(oe["w"])[0]
+    if done is None:
+        return first, "failed", [], nlp
+    el, oe = done
+    prof, h = el.profile(oe["w"]), el.split(oe["w"])[0]
+    guesses = _scenario_guesses(el, oe["w"])
     if el.layouts is not nlp.layouts:
         nlp, _ = _build(run, problem, scs, prof, h, guesses, layouts=el.layouts)
     h2, P, _, ws = el.split(oe["w"])
