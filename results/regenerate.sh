@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Regenerate every committed result from the shipped problem files:
+# Regenerate every committed result from the shipped problem files (the robust optimum of
+# reijne2016-robust takes up to its 1200 s time limit on a loaded 2-core machine):
 #   bash results/regenerate.sh                      (VAULTOPT=.venv/bin/vaultopt to choose the CLI)
 # For each problems/<name>.toml: the optimum (results/<name>) and its coach export
 # (results/<name>-export); for a problem with a hand-tuned [torques] profile also that profile
@@ -34,6 +35,8 @@ force=(--force)
 if [[ "${SWEEP_RESUME:-}" == 1 ]]; then force=(); fi
 for prob in problems/*.toml; do
     name=$(basename "$prob" .toml)
+    # the robust optimum: its own steps below (after results/reijne2016 exists)
+    if [[ "$name" == reijne2016-robust* ]]; then continue; fi
     # a problem without a valid vault (some spring runs) still writes its closest vault
     "$VAULTOPT" optimise "$prob" --out "results/$name" --force --quiet \
         || echo "regenerate.sh: $name: no valid vault (the closest one is written)" >&2
@@ -53,6 +56,21 @@ done
 # thesis 7.3's numbers for the pole with a spring, measured on the hand-tuned vaults
 "${PYTHON:-python3}" problems/tools/spring_thesis_compare.py \
     --out results/reijne2016-spring-thesis.json > results/reijne2016-spring-thesis.md
+# the robust optimum (docs/optimisation.md, "The robust optimum"), beside the plain one (compare
+# and the coach report, PNG figures only), and its robustness to perturbations not in its
+# scenario set (bench/robust_offset.py: torques -/+3 % and -/+8 %, the profile -/+10 ms)
+# (reijne2016-robust: the defaults, no valid profile found, the closest is written;
+# reijne2016-robust-half: half the perturbations, a verified robust optimum)
+for name in reijne2016-robust reijne2016-robust-half; do
+    "$VAULTOPT" optimise "problems/$name.toml" --out "results/$name" --force --quiet \
+        || echo "regenerate.sh: $name: no robust optimum (the closest is written)" >&2
+    "$VAULTOPT" compare "results/$name" results/reijne2016 --labels robust,plain \
+        --out "results/$name-vs-plain" --vector none --force
+    "$VAULTOPT" export "results/$name" results/reijne2016 --labels robust,plain \
+        --out "results/$name-export" --vector none --no-animation --force --quiet
+    "${PYTHON:-python3}" bench/robust_offset.py "results/$name" results/reijne2016 \
+        --csv "results/$name-offset.csv" > /dev/null
+done
 if [[ "${SKIP_SWEEPS:-}" == 1 ]]; then exit 0; fi
 "$VAULTOPT" sweep problems/reijne2016.toml --vary pole.stiffness=2222,2522,2822 \
     --technique both "${workers[@]}" --out results/reijne2016-sweep-stiffness "${force[@]}" --quiet

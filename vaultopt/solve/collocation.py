@@ -136,6 +136,10 @@ class Spec:
     energy_loss: float = 0.0   # fraction of the kinetic energy lost at the plant (model.takeoff)
     spring: Spring | None = None   # the spring at the bottom of the pole (thesis ch. 7;
     #                                 structure: not in parameter_values)
+    #: robust scenarios (solve/robust.py): (lower, upper) bounds (s) of the N interval lengths,
+    #: which are then tied only by sum(H) = T here and to the shared torque knots by the caller;
+    #: None: H = T * mesh fractions (the plain NLP)
+    interval_bounds: tuple | None = None
 
 
 # ---------------------------------------------------------------------- the NLP's parameters
@@ -500,7 +504,11 @@ class Transcription:
         # interval lengths as variables tied to T: keeps T out of every collocation equation
         # (a dense Jacobian column that made derivative generation slow)
         fr = ca.DM(self.frac)
-        v["H"] = self._var("H", (N,), P["T_min"] * fr, P["T_max"] * fr, self.frac)
+        if self.spec.interval_bounds is None:
+            v["H"] = self._var("H", (N,), P["T_min"] * fr, P["T_max"] * fr, self.frac)
+        else:   # robust scenarios: lengths tied to the shared torque knots (solve/robust.py;
+            # the bounds are structure)
+            v["H"] = self._var("H", (N,), *self.spec.interval_bounds, self.frac)
         # a free design: a variable scaled by the problem's value; else the parameter itself
         v["B"] = (self._var("B", (1,), P["stiffness_bounds"][0], P["stiffness_bounds"][1],
                             P["B"])[0] if "stiffness" in free else P["B"])
@@ -618,8 +626,12 @@ class Transcription:
         for i in range(N):
             Sel[i, i * d:(i + 1) * d] = 1.0
         H, par = v["H"], v["par"]
-        self._con("mesh", H - v["T"] * ca.DM(self.frac), 0.0, 0.0, 1.0, "s", self.mesh_t[:-1],
-                  "interval length")
+        if self.spec.interval_bounds is None:
+            self._con("mesh", H - v["T"] * ca.DM(self.frac), 0.0, 0.0, 1.0, "s",
+                      self.mesh_t[:-1], "interval length")
+        else:   # robust scenarios: the caller ties the lengths to the torque knots
+            self._con("mesh", ca.sum1(H) - v["T"], 0.0, 0.0, 1.0, "s", 1.0,
+                      "interval lengths summing to the release time")
         hinv = 1.0 / ca.mtimes(H.T, self._sp(Sel))  # (1, nc)
         XDOT = (ca.mtimes(XM, self._sp(A)) + ca.mtimes(XC, self._sp(Bc))) * ca.repmat(hinv, nx, 1)
         cont = XM[:, 1:] - (XM[:, :-1] * self.D[0] + ca.mtimes(XC, self._sp(Dm)))
@@ -818,14 +830,19 @@ class Transcription:
         XE, UE = self._between["XE"], self._between["UE"]
         XM, UM = pts["XM"], pts["UM"]
         k = nu - 1
-        PM = ca.vertcat(*[UM[jj, :] * XM[nq + 2 + jj, :] for jj in range(1, nu)])   # (k, N+1)
+        # the mesh points the rule uses: all but the last when the interval's end is a
+        # collocation point (Radau); a split there would be a free direction of the NLP (P+ and
+        # P- rising together at no cost: measured, Ipopt steps of 1e5 and 1176 iterations of
+        # the robust NLP, solve/robust.py)
+        nm = N if end_is_col else N + 1
+        PM = ca.vertcat(*[UM[jj, :nm] * XM[nq + 2 + jj, :nm] for jj in range(1, nu)])  # (k, nm)
         PE = ca.vertcat(*[UE[jj, :] * XE[nq + 2 + jj, :] for jj in range(1, nu)])   # (k, N ne)
-        Ppm = self._var("P_pos_mesh", (N + 1, k), 0.0, np.inf, 1000.0)
-        Pnm = self._var("P_neg_mesh", (N + 1, k), 0.0, np.inf, 1000.0)
+        Ppm = self._var("P_pos_mesh", (nm, k), 0.0, np.inf, 1000.0)
+        Pnm = self._var("P_neg_mesh", (nm, k), 0.0, np.inf, 1000.0)
         Ppe = self._var("P_pos_between", (N * ne, k), 0.0, np.inf, 1000.0)
         Pne = self._var("P_neg_between", (N * ne, k), 0.0, np.inf, 1000.0)
         self._con("power_split_mesh", PM - (Ppm.T - Pnm.T), 0.0, 0.0, 1000.0, "W",
-                  np.repeat(self.mesh_t, k), "joint power split")
+                  np.repeat(self.mesh_t[:nm], k), "joint power split")
         self._con("power_split_between", PE - (Ppe.T - Pne.T), 0.0, 0.0, 1000.0, "W",
                   np.repeat(self._between["te"], k), "joint power split")
         # per interval: h_i (w0 P(mesh i) + sum w_c P(col) + sum w_e P(between) [+ w1 P(mesh i+1)])
@@ -888,11 +905,15 @@ class Transcription:
         # tiny cost on P+ + P- removes the degenerate direction of the power split
         split = 1e-4 * ca.sum2(self.Wpos + self.Wneg) / 1000.0
         self.J = J + reg + split
+        self.J_objective = J    # the objective's own term and the regularisation, which
+        self.J_regularisation = reg + split   # solve/robust.py combines over its scenarios
+        self.violation = ca.MX(0.0)
         if self.spec.elastic:
             # feasibility phase: the weighted l1 sum of the limits' violations (exact penalty,
             # Nocedal & Wright 2006, 17.2; "elastic mode" as in SNOPT, Gill, Murray & Saunders,
             # SIAM Review 47, 2005), with the objective as a small tie-breaker
             viol = sum(ELASTIC_WEIGHTS.get(n, 1.0) * s for n, s in self._slacks)
+            self.violation = viol
             self.J = viol + 1e-3 * self.J
 
     def _assemble(self, v):
