@@ -649,7 +649,7 @@ def _guess(tr: Transcription, lay: _Layout, sc: Scenario, h: float, cols, prof, 
     mesh_t = pts / T
     t_col = np.concatenate([mesh_t[i] + tr.tau[1:] * frac[i] for i in range(len(frac))])
     on_mesh = SimpleNamespace(m=tr.m, mesh_t=mesh_t, t_col=t_col, frac=frac, spec=tr.spec,
-                              pack=tr.pack)
+                              pack=tr.pack, with_power_split=tr.with_power_split)
     return call(guess_from_trajectory, on_mesh, cols, prof, T)
 
 
