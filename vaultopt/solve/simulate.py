@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+import vaultopt._interrupt as interrupt
 from vaultopt._runtime import native_stderr
 from vaultopt.model.constants import BAR_ZONE, G, GROUND_Y
 from vaultopt.model.flight import (bar_clearance, body_point_names, decathlon_points, flight,
@@ -265,6 +266,10 @@ class Simulator:
             with native_stderr() as cap:
                 res = f(x0=x, z0=z, p=self._p(ta, h, prof, par))
         except RuntimeError:
+            # a signal inside IDAS is run by CasADi's interrupt check and surfaces as a failed
+            # call: stop, rather than split and retry (the signal was lost: measured, a Ctrl-C
+            # 0.7 s into `vaultopt simulate` and the run went on to write its result)
+            interrupt.check()
             return None
         if cap.text:
             sys.stderr.write(cap.text)
