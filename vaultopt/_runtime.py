@@ -34,6 +34,7 @@ class native_stderr:
     redirection, made by the first and undone by the last.
     """
 
+    text = ""
     _lock = threading.Lock()
     _depth = 0
     _saved_fd = -1
@@ -41,6 +42,11 @@ class native_stderr:
     _pid = -1
     _stream = None
     _saved_stream = None
+
+    @classmethod
+    def active(cls) -> bool:
+        """Whether a capture is in place (what is written now is kept by it)."""
+        return cls._depth > 0
 
     def __enter__(self):
         cls = type(self)

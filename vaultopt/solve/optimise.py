@@ -25,15 +25,13 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import logging
-import os
-import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 import vaultopt._interrupt as interrupt
+from vaultopt._runtime import native_stderr
 from vaultopt.model.pole import ELLIPTIC_F, PoleProperties
 from vaultopt.model.takeoff import speed_angle
 from vaultopt.model.torques import TorqueProfile
@@ -208,24 +206,15 @@ class _Run:
 
     @contextlib.contextmanager
     def quiet(self):
-        """The C-level stderr (fd 2: SUNDIALS, Ipopt, CasADi) into a temporary file whose text
-        is kept in ``self.stderr``."""
+        """What SUNDIALS, Ipopt and CasADi write to stderr (``_runtime.native_stderr``) kept in
+        ``self.stderr`` (the result's solver.log)."""
+        cap = native_stderr()
         try:
-            sys.stderr.flush()
-        except (AttributeError, ValueError):  # pragma: no cover - no usable sys.stderr
-            pass
-        saved = os.dup(2)
-        with tempfile.TemporaryFile() as f:
-            os.dup2(f.fileno(), 2)
-            try:
+            with cap:
                 yield
-            finally:
-                os.dup2(saved, 2)
-                os.close(saved)
-                f.seek(0)
-                text = f.read().decode(errors="replace")
-                if text.strip():
-                    self.stderr.append(text)
+        finally:
+            if cap.text.strip():
+                self.stderr.append(cap.text)
 
     def transcription(self, mesh, **kw) -> Transcription:
         return _call(Transcription, _spec(self.problem, mesh, **kw))

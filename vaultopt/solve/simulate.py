@@ -271,7 +271,7 @@ class Simulator:
             # 0.7 s into `vaultopt simulate` and the run went on to write its result)
             interrupt.check()
             return None
-        if cap.text:
+        if cap.text and not native_stderr.active():   # an outer capture has it already
             sys.stderr.write(cap.text)
         tg = ta + h * np.linspace(0.0, 1.0, n_out + 1)[1:]
         return tg, np.asarray(res["xf"]), np.asarray(res["zf"]), np.asarray(res["qf"])
