@@ -307,3 +307,21 @@ def test_torque_smoothing_is_a_setting_of_the_nlp_structure():
     d["optimisation"]["torque_smoothing"] = -0.1
     with pytest.raises(ProblemError, match="torque_smoothing"):
         problem_from_dict(d, str(FOUR))
+
+
+def test_mumps_pivtol_is_an_ipopt_option_of_every_solve():
+    """[optimisation] mumps_pivtol: Ipopt's default 1e-6 adds no option (the reference NLP's
+    solver unchanged); another value goes to every solve of the run, warm runs keep it beside
+    their own options; out of (0, 1) is refused, naming the key."""
+    from vaultopt.solve.optimise import WARM_IPOPT, _Run
+    p = load_problem(FOUR)
+    assert p.optimisation.mumps_pivtol == 1e-3
+    assert _Run(p, None, None, None).options == {"mumps_pivtol": 1e-3}
+    d = p.to_dict()
+    d["optimisation"].pop("mumps_pivtol")
+    base = problem_from_dict(d, str(FOUR))
+    assert base.optimisation.mumps_pivtol == 1e-6 and _Run(base, None, None, None).options == {}
+    assert {**_Run(p, None, None, None).options, **WARM_IPOPT}["mumps_pivtol"] == 1e-3
+    d["optimisation"]["mumps_pivtol"] = 1.5
+    with pytest.raises(ProblemError, match="mumps_pivtol"):
+        problem_from_dict(d, str(FOUR))

@@ -151,6 +151,8 @@ OPTIMISATION = (
     S("max_refinements", 3, kind="integer", words="mesh-refinement passes", rng=dict(ge=0)),
     S("torque_smoothing", 1e-3, "m", words="weight of the torques' smoothness term in the "
       "objective", rng=dict(ge=0)),
+    S("mumps_pivtol", 1e-6, "", words="pivot tolerance of MUMPS, Ipopt's linear solver "
+      "(Ipopt's default 1e-6)", rng=dict(gt=0, lt=1)),
 )
 
 ROBUST_OBJECTIVES = ("worst", "mean")

@@ -216,6 +216,7 @@ class Optimisation:
     verify_tolerance: float = OPTIMISATION_DEFAULTS["verify_tolerance"]
     max_refinements: int = OPTIMISATION_DEFAULTS["max_refinements"]
     torque_smoothing: float = OPTIMISATION_DEFAULTS["torque_smoothing"]
+    mumps_pivtol: float = OPTIMISATION_DEFAULTS["mumps_pivtol"]
     #: [optimisation.robust] (None: the plain optimum, one scenario)
     robust: Robust | None = None
 

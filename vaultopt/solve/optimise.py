@@ -36,6 +36,7 @@ from vaultopt.model.pole import ELLIPTIC_F, PoleProperties
 from vaultopt.model.takeoff import speed_angle
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.model.vault import POLE_NAMES
+from vaultopt.problem.tables import OPTIMISATION_DEFAULTS
 from vaultopt.problem.types import Problem
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.collocation import ELASTIC_WEIGHTS, Spec, Transcription
@@ -193,7 +194,11 @@ class _Run:
         self.cap = None          # "time" or "iterations" once a cap stopped a solve
         self.solves = []
         self.stderr = []
-        self.options = {}        # further Ipopt options of every solve (WARM_IPOPT)
+        # further Ipopt options of every solve: [optimisation] mumps_pivtol when not Ipopt's
+        # default (1e-3 spares the four-segment NLP's inertia corrections: 202 -> 115
+        # iterations, docs/benchmarks.md), WARM_IPOPT for a run from a previous solution
+        self.options = ({} if o.mumps_pivtol == OPTIMISATION_DEFAULTS["mumps_pivtol"]
+                        else {"mumps_pivtol": float(o.mumps_pivtol)})
 
     def left(self) -> float:
         return self.end - time.perf_counter()
@@ -533,7 +538,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
                  f"peak {sim0.summary['peak_height_m']:.3f} m, release {guess[2]:.3f} s)")
     else:
         guess = tuple(init)
-        run.options = WARM_IPOPT
+        run.options = {**run.options, **WARM_IPOPT}
         log.info(f"initial guess: previous result (release {guess[2]:.3f} s)")
     guess = (guess[0], guess[1], float(np.clip(guess[2], o.T_min, o.T_max)))
     mesh = None
