@@ -25,7 +25,6 @@ from vaultopt.model.athlete import REIJNE2016_SEGMENTS, Chain
 from vaultopt.model.constants import G, GROUND_Y
 from vaultopt.model.pole_catalogue import PoleCatalogue
 from vaultopt.model.takeoff import plant_summary
-from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem.types import Robust
 from vaultopt.reporting.compare import robust_rows, setup_change
 from vaultopt.reporting.figures import figure_bytes

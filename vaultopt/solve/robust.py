@@ -378,7 +378,7 @@ class RobustNLP(Transcription):
     def derivatives(self):
         """The combined NLP's derivatives, assembled from each signature's SX derivatives
         (block diagonal) and those of the links; the Hessian of the Lagrangian is exact."""
-        W, n = self.w, self.w.shape[0]
+        W = self.w
         p = self.p_sym
         f, g = self.J, self.g
         grad_f = ca.Function("nlp_grad_f", [W, p], [f, ca.gradient(f, W)], ["x", "p"],
