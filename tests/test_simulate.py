@@ -442,3 +442,32 @@ def test_native_stderr_captures_and_restores(capfd):
     os.write(2, b"after\n")
     assert outer.text == "one\ntwo\nthree\n" and inner.text == "two\nthree\n"
     assert capfd.readouterr().err == "after\n"
+
+
+def test_a_signal_inside_idas_stops_the_run(model, monkeypatch):
+    """CasADi runs Python's signal handler inside IDAS and reports the call as failed
+    (RuntimeError "res failed: KeyboardInterrupt"): the simulator raises Interrupted at once
+    instead of splitting the call and retrying (which lost the signal)."""
+    import os
+    import signal
+    import time
+    from vaultopt._interrupt import Interrupted, handle_signals
+    sim = Simulator(model, rtol=1e-10, atol=1e-10)
+    calls = []
+
+    def fake_integrator(n_out):
+        def f(**kw):
+            calls.append(n_out)
+            try:                       # the handler runs inside the call, as in CasADi's check
+                os.kill(os.getpid(), signal.SIGINT)
+                time.sleep(0.05)
+            except Interrupted:
+                raise RuntimeError("res failed: KeyboardInterrupt") from None
+            raise AssertionError("no signal arrived")
+        return f
+
+    monkeypatch.setattr(sim, "_integrator", fake_integrator)
+    with handle_signals():
+        with pytest.raises(Interrupted):
+            sim.run(POLE, X0, PROFILE, SimOptions())
+    assert len(calls) == 1, calls      # no split-and-retry after the signal
