@@ -1,7 +1,8 @@
-"""Test session settings: the NLP disk cache (``vaultopt/solve/nlp_cache.py``, off by default)
-stays off even if the developer's environment switches it on, so that the suite neither reads a
-developer's cache nor writes ~90 MB per NLP structure; the tests of the cache switch it on in a
-temporary directory (tests/test_nlp_reuse.py)."""
+"""Test session settings: the compiled NLP cache (``vaultopt/solve/nlp_cache.py``, on by default)
+is off even if the developer's environment switches it on, so that the suite neither reads a
+developer's cache nor starts background compilers (~1 min and ~3 GB each at mesh 12); the tests of
+the cache switch it on in a temporary directory (tests/test_nlp_compiled.py) and wait for every
+compiler they start."""
 import os
 
 os.environ["VAULTOPT_NLP_CACHE"] = "0"

@@ -1,6 +1,7 @@
 """Fast repeated solves (issue 11): the NLP takes the problem's numbers as parameters, is built
-once per structure and process, its derivative functions are cached on disk, and a sweep builds
-its NLP once per worker. The reference optimum is the same as with the numbers built in."""
+once per structure and process, and a sweep builds its NLP once per worker (the compiled cache
+of its derivative functions: tests/test_nlp_compiled.py). The reference optimum is the same as
+with the numbers built in."""
 import time
 
 import numpy as np
@@ -8,7 +9,6 @@ import pytest
 
 from vaultopt.problem import load_problem, problem_from_dict
 from vaultopt.problem.keys import set_keys
-from vaultopt.solve import nlp_cache
 from vaultopt.solve import sweep as sw
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.collocation import STRUCTURES, Transcription, structure_key
@@ -126,74 +126,6 @@ def test_reference_optimum_unchanged_and_reused():
                                                             ["peak_height_m"], abs=1e-6)
 
 
-@pytest.fixture
-def disk(tmp_path, monkeypatch):
-    monkeypatch.setenv("VAULTOPT_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setenv("VAULTOPT_NLP_CACHE", "1")   # off by default
-    STRUCTURES.clear()
-    yield tmp_path / "cache"
-    STRUCTURES.clear()
-
-
-def _derivative_values(tr, w):
-    _, f = tr.derivatives()
-    lam = np.linspace(-1, 1, tr.g.shape[0])
-    return [np.asarray(f["jac_g"](w, tr.p)[1].full()),
-            np.asarray(f["hess_lag"](w, tr.p, 0.5, lam).full()),
-            np.asarray(f["grad_f"](w, tr.p)[1].full())]
-
-
-def test_disk_cache_is_loaded_by_the_next_process(disk):
-    """The derivative functions go to the cache directory (one file); a process without the
-    NLP in memory loads them instead of generating them, with the same values."""
-    p = tiny()
-    tr = Transcription(_spec(p))
-    w = _guess(tr, p)
-    built = _derivative_values(tr, w)
-    assert tr.nlp_source == "built" and tr.cache_note == ""
-    files = list(disk.glob("nlp-*.casadi"))
-    assert len(files) == 1
-    STRUCTURES.clear()                    # as a new process
-    tr2 = Transcription(_spec(tiny(pole={"stiffness": 2700.0}, limits={"M1_max": 450.0})))
-    tr2._bind(_spec(p))
-    loaded = _derivative_values(tr2, w)
-    assert tr2.nlp_source == "disk" and tr2.cache_note == ""
-    for a, b in zip(built, loaded):
-        np.testing.assert_array_equal(a, b)
-    assert list(disk.glob("nlp-*.casadi")) == files
-    # a finer or non-uniform mesh is not saved
-    STRUCTURES.clear()
-    Transcription(_spec(p, mesh=[0.2, 0.3, 0.5])).derivatives()
-    assert list(disk.glob("nlp-*.casadi")) == files
-
-
-def test_corrupt_or_unwritable_cache_falls_back_to_building(disk, tmp_path, monkeypatch):
-    """A corrupt cache file: the NLP is built, the reason goes into the solver log, and a good
-    file replaces the bad one. An unwritable cache directory: built, and said why."""
-    p = tiny()
-    Transcription(_spec(p)).derivatives()
-    (f,) = disk.glob("nlp-*.casadi")
-    f.write_text("not a CasADi file")
-    STRUCTURES.clear()
-    run = _Run(p, None, None, 3)
-    tr = run.transcription(None)
-    out = run.solve(tr, _guess(tr, p), "test")
-    assert out["nlp"] == "built" and "not usable" in out["cache_note"]
-    assert "not usable" in "".join(run.stderr)        # solver.log
-    STRUCTURES.clear()
-    assert Transcription(_spec(p)).derivatives() and nlp_cache.load(structure_key(_spec(p)))[0]
-    # unwritable: the cache "directory" is a file
-    blocker = tmp_path / "blocker"
-    blocker.write_text("")
-    monkeypatch.setenv("VAULTOPT_CACHE", str(blocker / "sub"))
-    STRUCTURES.clear()
-    tr = Transcription(_spec(p))
-    nlp, fns = tr.derivatives()
-    assert tr.nlp_source == "built" and "not saved" in tr.cache_note
-    assert fns["jac_g"].size1_out(1) == tr.g.shape[0]
-    assert nlp_cache.clear() == 0
-
-
 def test_sweep_builds_its_nlp_once_per_worker(tmp_path):
     """Three re-optimised points in one worker process: the first mesh's NLP is built by the
     first point and reused by the others (counted from each solve's record)."""
@@ -225,16 +157,6 @@ def test_deadline_stops_a_reused_solver():
     out = tr.solve(w0, max_iter=20)
     assert out["status"] != "Maximum_WallTime_Exceeded" and out["iterations"] > 1
     assert len(tr._solvers) == 1              # the same solver both times
-
-
-def test_disk_cache_off_by_default(tmp_path, monkeypatch):
-    """Without VAULTOPT_NLP_CACHE nothing is read or written."""
-    monkeypatch.setenv("VAULTOPT_CACHE", str(tmp_path / "cache"))
-    monkeypatch.delenv("VAULTOPT_NLP_CACHE")
-    assert not nlp_cache.enabled()
-    STRUCTURES.clear()
-    Transcription(_spec(tiny())).derivatives()
-    assert not (tmp_path / "cache").exists()
 
 
 def test_refined_meshes_are_not_kept():

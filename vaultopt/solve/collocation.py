@@ -355,10 +355,10 @@ class Transcription:
     Built once per structure (``structure_key``) and process: a second spec of the same
     structure reuses the built NLP (``STRUCTURES``), its numbers (``parameter_values``) passed
     as the NLP's parameters ``p`` and its bounds evaluated from them (``_bind``); the
-    derivative functions are also cached on disk (``solve/nlp_cache.py``). ``reuse=False``
-    builds anew. ``nlp_source`` says where this one's NLP came from: "built", "memory"
-    (reused in this process) or "disk"; ``cache_note`` what went wrong with the disk cache, if
-    anything (the NLP was then built).
+    derivative functions are also cached on disk, compiled (``solve/nlp_cache.py``).
+    ``reuse=False`` builds anew. ``nlp_source`` says where this one's NLP came from: "built",
+    "memory" (reused in this process) or "compiled" (``nlp_cache``); ``cache_note`` what went
+    wrong with the disk cache, if anything (the NLP was then built).
     """
 
     def __init__(self, spec: Spec, reuse: bool = True):
@@ -1102,21 +1102,24 @@ class Transcription:
         stacked): measured on the reference problem (mesh 12) 0.36 s against 1.1 s for CasADi's
         Jacobian of the whole g. The Hessian of the Lagrangian is exact.
         Generated once per structure and process (shared by every Transcription of the
-        structure), and loaded from the disk cache when it is there (``nlp_cache``; mesh
-        uniform); a cache that cannot be read or written is noted in ``cache_note``.
+        structure), and loaded from the compiled library of the structure when it is in the
+        cache (``nlp_cache``; mesh uniform, ``nlp_source`` "compiled"); when it is not, the
+        generated functions are compiled for the next run (``nlp_cache.start_compile``, in a
+        detached process). A cache that cannot be read or written is noted in ``cache_note``.
         """
         d = self._derivs
         if not d:
-            fns, why = nlp_cache.load(self.key)
+            fns, why = nlp_cache.load(self.key) if self._to_disk() else (None, "")
             if fns is not None and self._fits(fns):
-                self.nlp_source = "disk"
+                self.nlp_source = "compiled"
             else:
                 if fns is not None:
-                    why = (f"NLP cache file {nlp_cache.path_for(self.key)} does not fit this "
+                    why = (f"compiled NLP {nlp_cache.path_for(self.key)} does not fit this "
                            "NLP; the NLP was built instead")
                 fns = self._generate()
                 if self._to_disk():
-                    why = "; ".join(x for x in (why, nlp_cache.save(self.key, fns)) if x)
+                    why = "; ".join(x for x in (why, nlp_cache.start_compile(self.key, fns))
+                                    if x)
             self.cache_note = why
             d.update(fns)
         return d["nlp"], {k: d[k] for k in ("grad_f", "jac_g", "hess_lag")}

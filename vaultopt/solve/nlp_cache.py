@@ -1,35 +1,51 @@
-"""The collocation NLP's derivative functions, cached on disk between runs.
+"""The collocation NLP's four functions compiled to machine code, cached on disk between runs.
 
 ``Transcription.derivatives`` (collocation.py) expands the NLP into CasADi SX and generates its
-gradient, its constraint Jacobian and the exact Hessian of the Lagrangian. Those four SX
-functions depend only on the NLP's structure (``collocation.structure_key``): every number of a
-problem that may change between runs is an NLP parameter. They are saved here with CasADi's own
-serialization (``StringSerializer``, one file per structure) and loaded by the next run of the
-same structure instead of being generated again. The Ipopt solver itself is not saved: its
-iteration callback is a Python ``casadi.Callback`` (progress, Ctrl-C), which CasADi cannot
-serialize, so the solver is created anew from the loaded functions.
+gradient, its constraint Jacobian and the exact Hessian of the Lagrangian (~1.1 s at mesh 12).
+Those four functions depend only on the NLP's structure (``collocation.structure_key``): every
+number of a problem that may change between runs is an NLP parameter. This module keeps them
+as one shared library per structure, C written by CasADi's ``CodeGenerator`` and compiled with
+gcc, which the next run loads with ``casadi.external`` in milliseconds (and evaluates 2-3x
+faster than CasADi's SX virtual machine; docs/benchmarks.md).
+
+Compiling is slow (the reference NLP, mesh 12: 24 MB of C, gcc -O0 ~65 s and ~1.6 GB of memory
+on a quiet machine; mesh 2: ~2 s), so no run waits for it: a run that does not find its
+library builds the SX functions as before, writes their C into the cache directory (0.05 s)
+and starts a detached compiler process (``start_compile``: its own session, nice 10, no
+terminal, stdin/stdout/stderr on /dev/null), which compiles to a temporary name and renames the
+library into place, so that a later run finds it. A lock file per structure (``.lock``, its
+process id inside; a stale one -- its process gone, or older than ``LOCK_STALE_S`` -- is
+replaced) keeps two runs from compiling the same structure at once. A failed compile leaves a
+``.failed`` file with gcc's last words: runs of that structure say so in ``solver.log`` and
+do not try again for ``RETRY_S``. No compiler, an unwritable or corrupt cache: never an error,
+the run goes on with the SX functions and the reason is returned for ``solver.log``.
 
 Where: the cache directory of ``solve/compiled.py`` (``$VAULTOPT_CACHE``, else
-``$XDG_CACHE_HOME/vaultopt``, else ``~/.cache/vaultopt``), files ``nlp-<key>.casadi``. The key
-is a hash of the structure, the CasADi version, the vaultopt version and the source of the
-vaultopt package (a changed model or transcription never loads a stale NLP). Files are written
-under a temporary name and renamed (concurrent runs never read a partial file); only uniform
-meshes of at most ``MAX_INTERVALS`` intervals are saved, and the ``KEEP`` most recently used
-files are kept. An unreadable, corrupt or unwritable cache is never an error: the NLP is built as
-without a cache, and the reason is returned for the solver log.
+``$XDG_CACHE_HOME/vaultopt``, else ``~/.cache/vaultopt``), files ``nlp-<key>.so`` (~10-20 MB at
+mesh 12); nothing is written anywhere else. The key (``file_key``) is a hash of the structure,
+the CasADi version, the vaultopt version and the source of the vaultopt package (a changed model
+or transcription never loads a stale library). Only uniform meshes of at most ``MAX_INTERVALS``
+intervals are compiled, and the ``KEEP`` most recently used libraries are kept (the others,
+with their leftovers, are removed after each compile).
 
-Off by default; ``VAULTOPT_NLP_CACHE=1`` switches it on. Measured (docs/benchmarks.md, reference
-problem, mesh 12, CasADi 3.8.2): loading the four functions takes about as much CPU time as
-generating them (1.23-1.28 s against 1.31-1.48 s: CasADi deserializes the expanded SX
-instruction by instruction, 94 MB), and saving them costs ~1.4 s and 94 MB once per structure.
-What makes repeated solves fast is the reuse in memory (``collocation.STRUCTURES``); the disk
-cache is kept for a CasADi whose serialization loads faster, or for compiled functions.
+Switches (environment): ``VAULTOPT_NLP_CACHE=0`` turns the cache off (nothing read or
+written; the test suite does so, tests/conftest.py); ``VAULTOPT_NLP_COMPILE`` is
+``background`` (default), ``wait`` (compile in the run itself, e.g. to prepare a machine or in
+tests) or ``off`` (load libraries that are there, never compile).
+
+This replaces the earlier cache of the SX functions serialized with CasADi's
+``StringSerializer``, which was measured to load as slowly as generating them (1.23-1.28 s
+against 1.31-1.48 s at mesh 12) and was off by default.
 """
 from __future__ import annotations
 
 import hashlib
 import os
+import shutil
+import subprocess
+import sys
 import tempfile
+import time
 from functools import lru_cache
 from pathlib import Path
 
@@ -38,19 +54,37 @@ import casadi as ca
 from vaultopt._version import __version__
 from vaultopt.solve.compiled import cache_dir
 
-#: the names of the cached functions, in file order
-NAMES = ("nlp", "grad_f", "jac_g", "hess_lag")
-#: meshes finer than this are not saved (a file grows with the mesh: ~75 MB at 12 intervals)
+#: the cached functions: key in ``Transcription.derivatives`` -> the CasADi function's name
+NAMES = {"nlp": "nlp", "grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag": "nlp_hess_l"}
+#: meshes finer than this are not compiled (the C grows with the mesh: 24 MB at 12 intervals)
 MAX_INTERVALS = 24
-#: NLP files kept in the cache directory (least recently used removed first)
-KEEP = 8
-PREFIX, SUFFIX = "nlp-", ".casadi"
+#: libraries kept in the cache directory (least recently used removed first)
+KEEP = 4
+#: the compiler's flags: -O0 compiles the reference NLP in ~65 s; -O1 was measured 3.5x slower
+#: to compile a one-interval kernel for no faster Hessian (docs/benchmarks.md)
+CFLAGS = ["-O0", "-fPIC", "-shared"]
+#: a lock older than this is stale (its compiler killed without cleaning up), s
+LOCK_STALE_S = 3600.0
+#: a failed compile is tried again after this, s
+RETRY_S = 86400.0
+#: the compiler is stopped after this, s
+COMPILE_TIMEOUT_S = 1800.0
+PREFIX, SUFFIX, C_PREFIX = "nlp-", ".so", "nlp_"
+
+#: compiler processes started by this process (``wait_background`` waits for them)
+_BACKGROUND: list = []
 
 
 def enabled() -> bool:
-    """True when ``VAULTOPT_NLP_CACHE`` is 1, yes, on or true (default: off)."""
-    return os.environ.get("VAULTOPT_NLP_CACHE", "0").strip().lower() in ("1", "yes", "on",
-                                                                         "true")
+    """False when ``VAULTOPT_NLP_CACHE`` is 0, no, off or false (default: on)."""
+    return os.environ.get("VAULTOPT_NLP_CACHE", "1").strip().lower() not in ("0", "no", "off",
+                                                                             "false")
+
+
+def compile_mode() -> str:
+    """``VAULTOPT_NLP_COMPILE``: "background" (default), "wait" or "off"."""
+    m = os.environ.get("VAULTOPT_NLP_COMPILE", "background").strip().lower()
+    return m if m in ("background", "wait", "off") else "background"
 
 
 @lru_cache(maxsize=1)
@@ -65,87 +99,219 @@ def source_hash() -> str:
 
 
 def file_key(structure_key: str) -> str:
-    """The cache file's key: structure, CasADi and vaultopt versions, vaultopt's source."""
+    """The cache file's key: structure, CasADi and vaultopt versions, vaultopt's source, the
+    compiler flags."""
     h = hashlib.sha256()
-    for part in (structure_key, ca.__version__, __version__, source_hash()):
+    for part in (structure_key, ca.__version__, __version__, source_hash(), " ".join(CFLAGS)):
         h.update(part.encode())
         h.update(b"\0")
     return h.hexdigest()[:32]
 
 
 def path_for(structure_key: str) -> Path:
+    """The library of a structure (which may not exist yet)."""
     return cache_dir() / f"{PREFIX}{file_key(structure_key)}{SUFFIX}"
 
 
+def _side(path: Path, ext: str) -> Path:
+    return path.with_suffix(ext)
+
+
 def load(structure_key: str):
-    """(dict of the functions of ``NAMES``, "") from the cache, or (None, why not) -- "" when
-    there is simply no file yet."""
+    """(dict of the functions of ``NAMES``, "") from the compiled library, or (None, why not)
+    -- "" when there is simply no library yet (or the cache is off)."""
     if not enabled():
         return None, ""
     path = "(path unknown)"
     try:
         path = path_for(structure_key)
         if not path.exists():
+            failed = _side(path, ".failed")
+            if failed.exists():
+                return None, (f"compiling the NLP into {path} failed earlier "
+                              f"({failed.read_text().strip()[-300:]}); the NLP was built")
             return None, ""
-        text = path.read_text()
-        d = ca.StringDeserializer(text)
-        out = {n: d.unpack() for n in NAMES}
-        if not all(isinstance(f, ca.Function) for f in out.values()):
-            raise ValueError("not a vaultopt NLP file")
+        out = {k: ca.external(n, str(path)) for k, n in NAMES.items()}
         os.utime(path)          # recently used
         return out, ""
-    except Exception as e:     # corrupt, truncated, another CasADi build, unreadable ...
-        return None, f"NLP cache file {path} not usable ({_words(e)}); the NLP was built instead"
+    except Exception as e:     # corrupt, truncated, another platform, unreadable ...
+        return None, f"compiled NLP {path} not usable ({_words(e)}); the NLP was built instead"
 
 
-def save(structure_key: str, functions: dict) -> str:
-    """Write the functions of ``NAMES`` atomically; "" or why they were not saved."""
-    if not enabled():
+def start_compile(structure_key: str, functions: dict) -> str:
+    """Write the C of ``functions`` (keys of ``NAMES``) into the cache directory and compile it
+    (``compile_mode``): in a detached process (default) or in this one. "" or the reason why
+    not (for ``solver.log``); nothing happens when the cache is off, the library is there, or
+    another process is compiling it."""
+    if not enabled() or compile_mode() == "off":
         return ""
-    tmp, where = None, "the cache directory"
+    where = "the cache directory"
+    lock = None
     try:
         path = path_for(structure_key)
         where = str(path.parent)
+        if path.exists():
+            return ""
+        failed = _side(path, ".failed")
+        if failed.exists() and time.time() - failed.stat().st_mtime < RETRY_S:
+            return ""                         # load() has said so
+        cc = shutil.which(os.environ.get("CC", "gcc"))
+        if cc is None:
+            return ("no C compiler (gcc) found: the NLP is not compiled, and every run of it "
+                    "generates its derivatives (~1 s)")
         path.parent.mkdir(parents=True, exist_ok=True)
-        s = ca.StringSerializer()
-        for n in NAMES:
-            s.pack(functions[n])
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=PREFIX, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            f.write(s.encode())
-        os.replace(tmp, path)
-        tmp = None
-        _prune(path.parent)
+        lock = _take_lock(_side(path, ".lock"))
+        if lock is None:
+            return ""                         # another run is compiling this structure
+        # (the generator's name must be a C identifier)
+        cg = ca.CodeGenerator(f"{C_PREFIX}{file_key(structure_key)}_{os.getpid()}.c",
+                              {"with_header": False})
+        for k in NAMES:
+            cg.add(functions[k])
+        # the reverse derivative of the NLP ("adj1_nlp", found by casadi.external by its name):
+        # the Ipopt interface builds the gradient of the Lagrangian from it at creation
+        cg.add(functions["nlp"].reverse(1))
+        c_file = Path(cg.generate(str(path.parent) + os.sep))
+        args = [cc, str(c_file), str(path), str(lock)]
+        if compile_mode() == "wait":
+            lock = None                       # compile() removes it
+            why = compile_library(*args)
+            return f"compiling the NLP failed ({why})" if why else ""
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "vaultopt.solve.nlp_cache", *args],
+            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            cwd=str(path.parent), start_new_session=True, close_fds=True)
+        lock = None                           # the compiler process removes it
+        _BACKGROUND.append(proc)
         return ""
     except Exception as e:
-        return f"NLP not saved to the cache in {where} ({_words(e)})"
+        return f"NLP not compiled into {where} ({_words(e)})"
     finally:
-        if tmp is not None and os.path.exists(tmp):
-            os.remove(tmp)
+        if lock is not None:
+            _remove(lock)
+
+
+def _take_lock(lock: Path):
+    """The lock file, created (with this process's id), or None if a live one is there."""
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+        except FileExistsError:
+            if _stale(lock):
+                _remove(lock)
+                continue
+            return None
+        with os.fdopen(fd, "w") as f:
+            f.write(str(os.getpid()))
+        return lock
+    return None
+
+
+def _stale(lock: Path) -> bool:
+    try:
+        if time.time() - lock.stat().st_mtime > LOCK_STALE_S:
+            return True
+        pid = int(lock.read_text().strip() or 0)
+    except (OSError, ValueError):
+        return True
+    if pid <= 0:
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False
+    return False
+
+
+def compile_library(cc: str, c_file: str, target: str, lock: str) -> str:
+    """Compile ``c_file`` to ``target`` (through a temporary name in its directory, renamed
+    into place), remove the C and the lock, prune the cache; "" or the reason of a failure
+    (also written to ``<target>.failed``)."""
+    target_p, c_p = Path(target), Path(c_file)
+    if lock:
+        Path(lock).write_text(str(os.getpid()))      # the compiler's own id from now on
+    fd, tmp = tempfile.mkstemp(dir=target_p.parent, prefix=PREFIX, suffix=".so.tmp")
+    os.close(fd)
+    why = ""
+    try:
+        r = subprocess.run([cc, *CFLAGS, str(c_p), "-o", tmp], stdin=subprocess.DEVNULL,
+                           capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S,
+                           cwd=str(target_p.parent))
+        if r.returncode != 0:
+            why = (r.stderr.strip().splitlines() or [f"exit status {r.returncode}"])[-1][:300]
+        else:
+            os.replace(tmp, target_p)
+    except Exception as e:
+        why = _words(e)
+    finally:
+        for p in (tmp, c_p):
+            _remove(Path(p))
+        if why:
+            try:
+                _side(target_p, ".failed").write_text(why + "\n")
+            except OSError:
+                pass
+        else:
+            _remove(_side(target_p, ".failed"))
+        if lock:
+            _remove(Path(lock))
+        _prune(target_p.parent)
+    return why
+
+
+def wait_background(timeout: float | None = None) -> None:
+    """Wait for the compiler processes this process started (tests; a sweep's end)."""
+    while _BACKGROUND:
+        _BACKGROUND.pop().wait(timeout)
 
 
 def _prune(folder: Path) -> None:
-    files = sorted(folder.glob(f"{PREFIX}*{SUFFIX}"), key=lambda p: p.stat().st_mtime,
-                   reverse=True)
-    for p in files[KEEP:]:
-        try:
-            p.unlink()
-        except OSError:
-            pass
+    """Keep the ``KEEP`` most recently used libraries; remove the others' side files and
+    leftovers of compilers that no longer run (C and temporary files older than a lock may
+    be)."""
+    libs = sorted(folder.glob(f"{PREFIX}*{SUFFIX}"), key=lambda p: p.stat().st_mtime,
+                  reverse=True)
+    for p in libs[KEEP:]:
+        _remove(p)
+    now = time.time()
+    for pat in (C_PREFIX + "*.c", PREFIX + "*.so.tmp", PREFIX + "*.failed"):
+        for p in folder.glob(pat):
+            try:
+                old = now - p.stat().st_mtime > (RETRY_S if pat == "*.failed" else LOCK_STALE_S)
+            except OSError:
+                continue
+            if old:
+                _remove(p)
 
 
 def clear() -> int:
-    """Remove every cached NLP file; the number removed."""
+    """Remove every compiled NLP library and its side files; the number of libraries
+    removed."""
     n = 0
-    for p in cache_dir().glob(f"{PREFIX}*{SUFFIX}"):
-        try:
-            p.unlink()
+    for p in [*cache_dir().glob(f"{PREFIX}*"), *cache_dir().glob(f"{C_PREFIX}*.c")]:
+        if p.name.endswith(SUFFIX):
             n += 1
-        except OSError:
-            pass
+        _remove(p)
     return n
+
+
+def _remove(p: Path) -> None:
+    try:
+        os.remove(p)
+    except OSError:
+        pass
 
 
 def _words(e: Exception) -> str:
     t = str(e).strip()
     return t.splitlines()[-1][:200] if t else type(e).__name__
+
+
+if __name__ == "__main__":    # the detached compiler process of start_compile
+    try:
+        os.nice(10)
+    except OSError:
+        pass
+    compile_library(*sys.argv[1:5])

@@ -1,0 +1,177 @@
+"""The compiled NLP cache (vaultopt/solve/nlp_cache.py): a structure's four functions compiled
+by a detached gcc process, loaded by the next process with the same values and the same optimum;
+a missing compiler, a failed compile, a corrupt library, an unwritable cache or a live lock are
+notes, never errors; nothing is written outside the cache directory.
+
+Every test runs in a temporary cache (``VAULTOPT_CACHE``) and waits for the compilers it started
+(``nlp_cache.wait_background``), so none outlives the test run. The NLP is the reference problem
+on 2 intervals: its C (~4 MB) compiles in ~5-15 s (gcc -O0; 14 s under load 2).
+"""
+import os
+
+import numpy as np
+import pytest
+
+from vaultopt.solve import nlp_cache
+from vaultopt.solve.collocation import STRUCTURES, Transcription
+from vaultopt.solve.optimise import _Run, _spec
+
+from test_nlp_reuse import _guess, tiny
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    """A cache of its own; the working directory an empty folder (checked to stay so)."""
+    monkeypatch.setenv("VAULTOPT_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("VAULTOPT_NLP_CACHE", "1")
+    monkeypatch.setenv("VAULTOPT_NLP_COMPILE", "background")
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    STRUCTURES.clear()
+    yield tmp_path / "cache"
+    nlp_cache.wait_background(timeout=600)
+    STRUCTURES.clear()
+    assert not list(work.iterdir()), "files written into the working directory"
+    assert {p.name for p in tmp_path.iterdir()} <= {"cache", "work"}
+
+
+def _values(tr, w):
+    nlp, f = tr.derivatives()
+    lam = np.linspace(-1, 1, tr.g.shape[0])
+    out = [np.asarray(x.full()) for x in nlp(w, tr.p)]
+    out += [np.asarray(f["grad_f"](w, tr.p)[1].full()),
+            np.asarray(f["jac_g"](w, tr.p)[1].full()),
+            np.asarray(f["hess_lag"](w, tr.p, 0.5, lam).full())]
+    return out
+
+
+def test_compiled_library_gives_the_sx_values_and_optimum(cache):
+    """The first process builds the SX functions and starts a background compile (lock file
+    while it runs; afterwards one library and nothing else in the cache); the next process
+    loads the library: the same function values (1e-12) and the same optimum."""
+    p = tiny(optimisation={"mesh_intervals": 2})
+    tr = Transcription(_spec(p))
+    w0 = _guess(tr, p)
+    built = _values(tr, w0)
+    assert tr.nlp_source == "built" and tr.cache_note == ""
+    lib = nlp_cache.path_for(tr.key)
+    assert lib.with_suffix(".lock").exists() or lib.exists()      # compiling, in the background
+    out = tr.solve(w0, max_iter=500, tol=p.optimisation.tol)
+    nlp_cache.wait_background(timeout=600)
+    assert [f.name for f in cache.iterdir()] == [lib.name]
+
+    STRUCTURES.clear()                                           # as a new process
+    tr2 = Transcription(_spec(p))
+    loaded = _values(tr2, w0)
+    assert tr2.nlp_source == "compiled" and tr2.cache_note == ""
+    for a, b in zip(built, loaded):
+        np.testing.assert_allclose(b, a, rtol=1e-12, atol=1e-12)
+    out2 = tr2.solve(w0, max_iter=500, tol=p.optimisation.tol)
+    assert out2["nlp"] == "compiled"
+    assert (out2["status"], out2["iterations"]) == (out["status"], out["iterations"]), out
+    assert out2["f"] == pytest.approx(out["f"], rel=1e-9, abs=1e-9)
+    np.testing.assert_allclose(out2["w"], out["w"], rtol=1e-6, atol=1e-6)
+    # a refined (non-uniform) mesh is neither loaded nor compiled
+    STRUCTURES.clear()
+    Transcription(_spec(p, mesh=[0.3, 0.7])).derivatives()
+    assert not nlp_cache._BACKGROUND
+    assert [f.name for f in cache.iterdir()] == [lib.name]
+
+
+def test_no_compiler_or_a_failed_compile_is_a_note(cache, monkeypatch):
+    """No gcc: said in the solver log, the run goes on. A failing compiler (``wait`` mode): the
+    reason in a .failed file, said by later runs, which do not compile again."""
+    p = tiny(optimisation={"mesh_intervals": 2})
+    monkeypatch.setenv("CC", "no-such-compiler-vaultopt")
+    run = _Run(p, None, None, 3)
+    tr = run.transcription(None)
+    out = run.solve(tr, _guess(tr, p), "test")
+    assert out["nlp"] == "built" and "no C compiler" in out["cache_note"]
+    assert "no C compiler" in "".join(run.stderr)               # solver.log
+    STRUCTURES.clear()
+    monkeypatch.setenv("CC", "false")                            # exits 1
+    monkeypatch.setenv("VAULTOPT_NLP_COMPILE", "wait")
+    tr = Transcription(_spec(p))
+    tr.derivatives()
+    assert "compiling the NLP failed" in tr.cache_note
+    lib = nlp_cache.path_for(tr.key)
+    assert lib.with_suffix(".failed").exists() and not lib.exists()
+    assert not lib.with_suffix(".lock").exists() and not list(cache.glob("*.c"))
+    STRUCTURES.clear()
+    tr = Transcription(_spec(p))
+    nlp, fns = tr.derivatives()
+    assert tr.nlp_source == "built" and "failed earlier" in tr.cache_note
+    assert fns["jac_g"].size1_out(1) == tr.g.shape[0]
+    assert nlp_cache.clear() == 0 and not list(cache.iterdir())
+
+
+def test_corrupt_library_or_unwritable_cache_falls_back(cache, tmp_path, monkeypatch):
+    """A library that cannot be loaded: the NLP built, the reason in the solver log. An
+    unwritable cache directory: built, and said why."""
+    monkeypatch.setenv("VAULTOPT_NLP_COMPILE", "off")
+    p = tiny(optimisation={"mesh_intervals": 2})
+    tr = Transcription(_spec(p))
+    lib = nlp_cache.path_for(tr.key)
+    cache.mkdir()
+    lib.write_bytes(b"not a shared library")
+    STRUCTURES.clear()
+    run = _Run(p, None, None, 3)
+    tr = run.transcription(None)
+    out = run.solve(tr, _guess(tr, p), "test")
+    assert out["nlp"] == "built" and "not usable" in out["cache_note"]
+    assert "not usable" in "".join(run.stderr)
+    assert nlp_cache.clear() == 1
+    blocker = tmp_path / "work" / "blocker"    # the cache "directory" is a file
+    monkeypatch.setenv("VAULTOPT_CACHE", str(blocker / "sub"))
+    monkeypatch.setenv("VAULTOPT_NLP_COMPILE", "background")
+    blocker.write_text("")
+    STRUCTURES.clear()
+    tr = Transcription(_spec(p))
+    tr.derivatives()
+    assert tr.nlp_source == "built" and "not compiled" in tr.cache_note
+    blocker.unlink()
+
+
+def test_a_live_lock_is_respected_and_a_stale_one_replaced(cache, monkeypatch):
+    """Two runs never compile one structure at once: a lock of a live process means someone
+    else compiles it; a lock whose process is gone is taken over."""
+    monkeypatch.setenv("VAULTOPT_NLP_COMPILE", "wait")
+    monkeypatch.setenv("CC", "false")              # nothing is really compiled here
+    p = tiny(optimisation={"mesh_intervals": 2})
+    tr = Transcription(_spec(p))
+    lock = nlp_cache.path_for(tr.key).with_suffix(".lock")
+    cache.mkdir()
+    lock.write_text(str(os.getpid()))              # alive
+    tr.derivatives()
+    assert tr.cache_note == "" and lock.exists() and not list(cache.glob("*.c"))
+    lock.write_text("999999999")                   # no such process
+    STRUCTURES.clear()
+    tr = Transcription(_spec(p))
+    tr.derivatives()
+    assert "compiling the NLP failed" in tr.cache_note and not lock.exists()
+    nlp_cache.clear()
+
+
+def test_cache_keeps_the_most_recent_libraries(cache):
+    """At most KEEP libraries, the least recently used removed first; leftovers of a dead
+    compiler removed once they are older than a lock can be."""
+    cache.mkdir()
+    for i in range(nlp_cache.KEEP + 2):
+        f = cache / f"nlp-{i:032d}.so"
+        f.write_bytes(b"")
+        os.utime(f, (1000.0 + i, 1000.0 + i))
+    old = cache / "nlp_0_1.c"
+    old.write_text("")
+    os.utime(old, (1000.0, 1000.0))
+    nlp_cache._prune(cache)
+    left = sorted(f.name for f in cache.iterdir())
+    assert left == [f"nlp-{i:032d}.so" for i in range(2, nlp_cache.KEEP + 2)]
+    assert nlp_cache.clear() == nlp_cache.KEEP
+
+
+def test_cache_off(cache, monkeypatch):
+    """VAULTOPT_NLP_CACHE=0 (as in the rest of the test suite): nothing read or written."""
+    monkeypatch.setenv("VAULTOPT_NLP_CACHE", "0")
+    Transcription(_spec(tiny(optimisation={"mesh_intervals": 2}))).derivatives()
+    assert not cache.exists() and not nlp_cache._BACKGROUND
