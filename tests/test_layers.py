@@ -73,3 +73,48 @@ def test_layer_test_catches_an_upward_import(tmp_path):
     tree = ast.parse("from vaultopt.solve.simulate import Simulator\n")
     with pytest.raises(AssertionError, match="above its layer model"):
         test_imports_run_one_way("vaultopt/model/fake.py", tree)
+
+
+#: the only modules that may import on first use (importlib), and why: building the parser of
+#: one command, and ``import vaultopt``, must not load matplotlib (~0.5 s of a 4 s optimise;
+#: docs/architecture.md, docs/benchmarks.md)
+LAZY_IMPORTERS = {"vaultopt/__init__.py", "vaultopt/cli/__init__.py"}
+
+
+@pytest.mark.parametrize("rel,tree", list(_modules()), ids=lambda x: x if isinstance(x, str) else "")
+def test_imports_on_first_use_only_in_the_facade_and_the_dispatcher(rel, tree):
+    """``importlib.import_module`` / ``__import__`` only in LAZY_IMPORTERS."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call):
+            f = node.func
+            name = f.attr if isinstance(f, ast.Attribute) else getattr(f, "id", "")
+            if name in ("import_module", "__import__"):
+                assert rel in LAZY_IMPORTERS, f"{rel}:{node.lineno}: import on first use"
+
+
+def test_lazy_tables_name_real_modules_of_allowed_layers():
+    """cli.COMMANDS names a module of the cli layer for every command; vaultopt.LAZY names
+    modules (and attributes) that exist."""
+    import importlib
+
+    import vaultopt
+    from vaultopt import cli
+    for command, mod in cli.COMMANDS.items():
+        assert (PKG / "cli" / f"{mod}.py").exists(), command
+    for name, (mod, attr) in vaultopt.LAZY.items():
+        m = importlib.import_module(mod)
+        assert attr is None or hasattr(m, attr), name
+        assert getattr(vaultopt, name) is (getattr(m, attr) if attr else m)
+
+
+def test_optimise_path_does_not_load_matplotlib():
+    """``import vaultopt`` and the parser of ``optimise`` leave matplotlib unloaded; the
+    commands that draw and ``vaultopt.sweep`` load it when used."""
+    import subprocess
+    import sys
+    code = ("import sys, vaultopt, vaultopt.cli as c; c.build_parser('optimise'); "
+            "a = 'matplotlib' in sys.modules; vaultopt.sweep; c.build_parser('export'); "
+            "print(a, 'matplotlib' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "True"]

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import vaultopt._runtime  # noqa: F401  (first: one BLAS/OpenMP thread before numpy, casadi load)
 
+import importlib
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,10 +33,7 @@ from vaultopt.model.pole import PoleProperties, Spring
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem import Problem, ProblemError, load_problem, problem_from_dict
 from vaultopt.problem.keys import get_key, set_keys
-from vaultopt.reporting import compare as reporting_compare
-from vaultopt.reporting import export as reporting_export
 from vaultopt.reporting.runs import Run, load_runs
-from vaultopt.reporting.sweep_report import sweep
 from vaultopt.results import (Result, ResultError, check_out_dir, init_from_result, input_files,
                               load_result, replay, write_optimisation, write_simulation)
 from vaultopt.solve import optimise as solve_optimise
@@ -52,6 +50,30 @@ __all__ = ["__version__", "load_problem", "problem_from_dict", "simulate", "opti
            "Problem", "TorqueProfile", "PoleProperties", "Spring", "SimResult", "OptimiseResult",
            "Result", "Comparison", "Run", "ProblemError", "ResultError",
            "sweep", "SweepTable", "load_sweep", "get_key", "set_keys"]
+
+
+#: API names whose modules draw (they import matplotlib, ~0.5 s): imported on first use
+#: (PEP 562 ``__getattr__``), so that ``import vaultopt`` and the commands that draw nothing
+#: (``optimise``, ``simulate``) do not load matplotlib. With ``cli.COMMANDS`` the one exception
+#: to "module-level imports only" (docs/architecture.md; tests/test_layers.py checks both).
+LAZY = {"sweep": ("vaultopt.reporting.sweep_report", "sweep"),
+        "reporting_compare": ("vaultopt.reporting.compare", None),
+        "reporting_export": ("vaultopt.reporting.export", None)}
+
+
+def __getattr__(name):
+    if name not in LAZY:
+        raise AttributeError(f"module 'vaultopt' has no attribute {name!r}")
+    module, attr = LAZY[name]
+    value = importlib.import_module(module)
+    value = getattr(value, attr) if attr else value
+    globals()[name] = value
+    return value
+
+
+def _reporting(name):
+    """A module of ``LAZY`` (imported on first use)."""
+    return __getattr__(name)
 
 
 def __dir__():
@@ -194,6 +216,7 @@ def compare(paths, out=None, labels=None, force: bool = False, vector: str | Non
     if out is not None:
         check_out_dir(out, force, inputs=input_files(paths))
     runs = load_runs(paths, labels)
+    reporting_compare = _reporting("reporting_compare")
     table = reporting_compare.comparison_table(runs)
     diffs = {b.label: reporting_compare.differences(runs[0], b) for b in runs[1:]}
     text = reporting_compare.compare_text(runs, table)
@@ -239,6 +262,7 @@ def export(results, out=None, *, rate: float = 100.0, labels=None, robustness: b
     if not rate > 0:
         raise ValueError(f"rate must be > 0 Hz (got {rate})")
     runs = load_runs(paths, labels)
+    reporting_export = _reporting("reporting_export")
     target = Path(out) if out is not None else reporting_export.default_out(runs[0])
     check_out_dir(target, force, inputs=input_files(paths))
     return reporting_export.write_export(runs, target, force=force, rate=rate,

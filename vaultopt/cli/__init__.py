@@ -9,6 +9,7 @@ atomically by ``vaultopt.results.store``).
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import signal
 import sys
@@ -16,15 +17,18 @@ import threading
 
 from vaultopt._interrupt import Interrupted, handle_signals, requested
 from vaultopt._version import __version__
-from vaultopt.cli import athlete as cli_athlete
-from vaultopt.cli import optimise as cli_optimise
-from vaultopt.cli import pole_curves as cli_pole_curves
-from vaultopt.cli import report as cli_report
-from vaultopt.cli import simulate as cli_simulate
-from vaultopt.cli import sweep as cli_sweep
 from vaultopt.cli.errors import UserError
 from vaultopt.problem.validate import ProblemError
 from vaultopt.results.store import ResultError, abandon_writes, written
+
+#: command -> the module of ``vaultopt.cli`` that defines its arguments (``register``) and runs
+#: it. Only the module of the command given is imported (``build_parser``): importing every
+#: command's module loads matplotlib (~0.5 s of a 4 s ``optimise``, docs/benchmarks.md), which
+#: only the commands that draw need. The one exception to "module-level imports only"
+#: (docs/architecture.md) besides the package facade; tests/test_layers.py checks the table.
+COMMANDS = {"simulate": "simulate", "pole": "simulate", "optimise": "optimise",
+            "compare": "report", "export": "report", "pole-curves": "pole_curves",
+            "sweep": "sweep", "athlete": "athlete"}
 
 EXAMPLES = {
     "simulate": "example:\n  vaultopt simulate problems/reijne2016.toml --out results/reijne2016-handtuned",
@@ -33,12 +37,17 @@ EXAMPLES = {
     "compare": "example:\n  vaultopt compare results/reijne2016 results/reijne2016-handtuned --out results/compare",
     "export": "example:\n  vaultopt export results/reijne2016 --rate 100",
     "pole-curves": "example:\n  vaultopt pole-curves --stiffness 2522 --length 4.57 --out results/reijne2016-pole-curves",
-    "sweep": cli_sweep.EXAMPLE,
-    "athlete": cli_athlete.EXAMPLE,
 }
 
 
-def build_parser() -> argparse.ArgumentParser:
+def command_module(command: str):
+    """The module of ``vaultopt.cli`` of a command of ``COMMANDS`` (imported now)."""
+    return importlib.import_module(f"vaultopt.cli.{COMMANDS[command]}")
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser: of ``command`` only when it is one of ``COMMANDS`` (only its module
+    imported), else of every command (``vaultopt --help``, a mistyped command)."""
     p = argparse.ArgumentParser(
         prog="vaultopt", description="Pole-vault technique optimisation: elastica pole, "
         "two-segment athlete, direct collocation (CasADi/Ipopt).",
@@ -47,15 +56,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"vaultopt {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
+    names = [command] if command in COMMANDS else list(COMMANDS)
+    modules = {n: command_module(n) for n in names}
+
     def add(name, help_):
-        return sub.add_parser(name, help=help_, description=help_, epilog=EXAMPLES[name],
+        epilog = EXAMPLES.get(name) or getattr(modules.get(name), "EXAMPLE", None)
+        return sub.add_parser(name, help=help_, description=help_, epilog=epilog,
                               formatter_class=argparse.RawDescriptionHelpFormatter)
 
-    for module in (cli_simulate, cli_optimise, cli_report, cli_pole_curves, cli_sweep,
-                   cli_athlete):
-        # each command in its module
+    for module in dict.fromkeys(modules.values()):
+        # each command in its module (one module may define two commands)
         module.register(add)
     return p
+
+
+def _command(argv) -> str | None:
+    """The command named in the arguments: the first that is not an option."""
+    return next((x for x in argv if not x.startswith("-")), None)
 
 
 #: seconds an interrupted command has to unwind before the process ends without unwinding
@@ -126,7 +143,8 @@ def main(argv=None) -> int:
     with handle_signals():
         stop = _Stop()
         try:
-            parser = build_parser()
+            argv = sys.argv[1:] if argv is None else list(argv)
+            parser = build_parser(_command(argv))
             a = parser.parse_args(argv)
             if not getattr(a, "command", None):
                 parser.print_help()
