@@ -60,10 +60,8 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-import scipy.special as sps
-from scipy.optimize import brentq
 
-from vaultopt.model.elliptic import ellip_fd, ellip_KD, fd_partials
+from vaultopt.model.elliptic import ELLIP_KE, ellip_fd, ellip_KD, fd_partials
 
 #: bounds of the pole unknowns used by solvers and the NLP. p = L sqrt(R/B) stays below 2 pi (the
 #: second Euler mode) on the fundamental, stable family: at M = 0 it rises from pi (straight) to
@@ -256,11 +254,21 @@ def euler_start(chord_ratio: float) -> np.ndarray:
     c = float(chord_ratio)
     if not 0.0 < c < 1.0:
         raise ValueError(f"chord ratio {c} outside (0, 1)")
-    # 2E(m)/K(m) - 1 decreases from 1 (m = 0) to -1 (m -> 1); m = k^2
-    f = lambda m: 2.0 * sps.ellipe(m) / sps.ellipk(m) - 1.0 - c
-    m = brentq(f, 0.0, 1.0 - 1e-15, xtol=1e-16, rtol=1e-15) if c < 1.0 - 1e-14 else 0.0
-    k = math.sqrt(m)
-    return np.array([2.0 * sps.ellipk(m), k, math.pi / 2])
+    # 2E(k)/K(k) - 1 decreases from 1 (k = 0) through 0 (k = 0.9089) to -1 (k -> 1): bisection
+    # in k on [0, 0.99] (Carlson's K, E of model/elliptic.py, accurate there to ~1e-14; a start
+    # for Newton, which solves the residuals). Not scipy: its import costs ~0.6 s of a CLI run.
+    def f(k):
+        K, E = (float(v) for v in ELLIP_KE(k))
+        return 2.0 * E / K - 1.0 - c
+
+    lo, hi = 0.0, 0.99
+    if c >= 1.0 - 1e-14:
+        hi = 0.0
+    while hi - lo > 1e-15:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if f(mid) > 0.0 else (lo, mid)
+    k = 0.5 * (lo + hi)
+    return np.array([2.0 * float(ELLIP_KE(k)[0]), k, math.pi / 2])
 
 
 @dataclass
@@ -440,6 +448,7 @@ class PoleSolver:
             if gc is None:
                 break
             if gc >= 0.0:
+                from scipy.optimize import brentq   # (not at module level: docs/architecture.md)
                 le = brentq(lambda x: g(x), prev, c * Lb, xtol=1e-13)
                 inner.solve(le, moment)
                 return inner._last
@@ -476,6 +485,7 @@ class PoleSolver:
         N (axial force, compression positive), V (shear), m (bending moment, N m,
         counter-clockwise positive on the part nearer the pin).
         """
+        import scipy.special as sps    # (not at module level: docs/architecture.md)
         B, L = self.props.stiffness, self.props.bending_length
         p, k, ph = (float(v) for v in sol.z)
         lam = p / L

@@ -41,8 +41,8 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-import scipy.special as sps
 
+from vaultopt.model.elliptic import ELLIP_FE, ELLIP_KE
 from vaultopt.model.pole import (K_MAX, P_MAX, PHI_MAX, PHI_MIN, PoleProperties, PoleSolver,
                                  pole_outputs, residuals)
 
@@ -302,10 +302,9 @@ def _small_angle_start(props: PoleProperties, Rn: float, theta: float) -> np.nda
     th0, thL = -rho * theta - alpha, -theta - alpha         # tangent from the force direction
     k = min(abs(math.sin(th0 / 2.0)), 0.99)
     s = max(-1.0, min(1.0, -math.sin(thL / 2.0) / k))
-    m = k * k
     best = None
     for ph in (math.asin(s), math.pi - math.asin(s)):
-        p = float(sps.ellipkinc(ph, m) + sps.ellipk(m))
+        p = float(ELLIP_FE(ph, k)[0] + ELLIP_KE(k)[0])     # F(ph, k) + K(k)
         R = (p / L) ** 2 * B
         err = abs(R - math.hypot(Rn, M / L)) / max(R, 1e-300)
         if best is None or err < best[0]:
