@@ -314,3 +314,27 @@ def test_axial_stiffness(c, M):
     assert _rel(v.strain_energy, r.strain_energy + v.normal_force ** 2 * L / (2 * EA)) < TOL
     pr = new_pole(EA).profile(v)
     assert pr["xi"][-1] == pytest.approx(v.chord_elastica, abs=1e-10)
+
+
+def test_loads_are_the_profiles_internal_forces():
+    """PoleSolver.loads (AGM amplitude, Carlson integrals, numpy; the pole envelope) gives the
+    internal forces of PoleSolver.profile (scipy.special's ellipj/ellipkinc) to 1e-13, with and
+    without a spring; jacobi_amplitude is scipy's am and K up to k = K_MAX."""
+    from vaultopt.model.pole import K_MAX, Spring, jacobi_amplitude
+    u = np.linspace(-7.0, 7.0, 41)
+    for k in (0.0, 0.2, 0.7, 0.95, K_MAX):
+        am, K = jacobi_amplitude(u, k)
+        np.testing.assert_allclose(am, sps.ellipj(u, k * k)[3], rtol=0, atol=1e-14)
+        assert abs(K - sps.ellipk(k * k)) < 1e-13 * K
+    for props in (PoleProperties(2522.0, 4.57),
+                  PoleProperties(2522.0, 4.57, spring=Spring(stiffness=40e3, length=0.3))):
+        ps = PoleSolver(props)
+        sols = [ps.solve(c, M) for c in np.linspace(2.6, 4.4, 12) for M in (-150.0, 0.0, 300.0)]
+        sols = [x for x in sols if x.ok]
+        assert len(sols) >= 20
+        got = ps.loads(sols, 101)
+        for i, x in enumerate(sols):
+            ref = ps.profile(x, 101)
+            for n in ("N", "V", "m"):
+                np.testing.assert_allclose(got[n][i], ref[n], rtol=0,
+                                           atol=1e-13 * np.max(np.abs(ref[n])) + 1e-12)

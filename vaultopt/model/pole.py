@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from vaultopt.model.elliptic import ELLIP_KE, ellip_fd, ellip_KD, fd_partials
+from vaultopt.model.elliptic import ELLIP_FE, ELLIP_KE, ellip_fd, ellip_KD, fd_partials
 
 #: bounds of the pole unknowns used by solvers and the NLP. p = L sqrt(R/B) stays below 2 pi (the
 #: second Euler mode) on the fundamental, stable family: at M = 0 it rises from pi (straight) to
@@ -271,6 +271,30 @@ def euler_start(chord_ratio: float) -> np.ndarray:
     return np.array([2.0 * float(ELLIP_KE(k)[0]), k, math.pi / 2])
 
 
+#: arithmetic-geometric-mean steps of ``jacobi_amplitude``: c_n falls quadratically, below 1e-17
+#: after 7 steps for k <= 0.9999 (K_MAX = 0.995)
+AGM_STEPS = 7
+
+
+def jacobi_amplitude(u, k):
+    """Jacobi amplitude am(u, k) (rad) and the complete integral K(k), modulus 0 <= k < 1, by
+    the arithmetic-geometric mean (Abramowitz & Stegun 16.4.2-16.4.3, the method of Cephes'
+    ``ellpj`` behind scipy.special.ellipj): a_0 = 1, b_0 = sqrt(1 - k^2), c_0 = k,
+    a_n = (a + b)/2, b_n = sqrt(a b), c_n = (a - b)/2; phi_N = 2^N a_N u,
+    phi_(n-1) = (phi_n + asin(c_n / a_n sin phi_n)) / 2, am = phi_0; K = pi / (2 a_N).
+    numpy, broadcasting u against k (e.g. k of shape (R, 1), u of shape (R, n))."""
+    k = np.asarray(k, float)
+    a, b = np.ones_like(k), np.sqrt(1.0 - k * k)
+    ratios = []
+    for _ in range(AGM_STEPS):
+        a, b, c = 0.5 * (a + b), np.sqrt(a * b), 0.5 * (a - b)
+        ratios.append(c / a)
+    phi = 2.0 ** AGM_STEPS * a * np.asarray(u, float)
+    for r in reversed(ratios):
+        phi = 0.5 * (phi + np.arcsin(np.clip(r * np.sin(phi), -1.0, 1.0)))
+    return phi, math.pi / (2.0 * a)
+
+
 @dataclass
 class PoleSolution:
     """A solved pole state. Forces in N, moments in N m, energy in J, angles in rad."""
@@ -477,6 +501,31 @@ class PoleSolver:
         return sol
 
     # -- shape and internal forces ---------------------------------------------------------
+    def loads(self, sols, n: int = 201) -> dict:
+        """The internal forces of ``profile`` (N, V, m; the same conventions) of several solved
+        states at once, arrays (len(sols), n) over s = linspace(0, bending length, n): the
+        amplitude by ``jacobi_amplitude`` and the integrals at the top by Carlson's forms
+        (model/elliptic.py), numpy only -- no scipy, whose import costs ~0.3 s of a CLI run, and
+        one array pass instead of a Python loop per state (the pole envelope of every
+        trajectory row). tests/test_pole.py checks it against ``profile`` (scipy.special)."""
+        B, L = self.props.stiffness, self.props.bending_length
+        z = np.array([np.asarray(x.z, float) for x in sols]).reshape(-1, 3)
+        p, k, ph = z[:, :1], z[:, 1:2], z[:, 2]
+        lam = p / L
+        s = np.linspace(0.0, L, n)[None, :]
+        _, Kk = jacobi_amplitude(0.0, k)
+        amp, _ = jacobi_amplitude(lam * s - Kk, k)      # amplitude from -pi/2 at the pin
+        kr = k.ravel()
+        F, E = (np.asarray(v, float).ravel() for v in ELLIP_FE.map(len(kr))(ph, kr))
+        Kc, Ec = (np.asarray(v, float).ravel() for v in ELLIP_KE.map(len(kr))(kr))
+        xh, yh = 2.0 * (E + Ec) - (F + Kc), 2.0 * kr * np.cos(ph)
+        alpha = np.arctan2(-yh, xh)[:, None]                 # force direction from the chord
+        psi = -2.0 * np.arcsin(np.clip(k * np.sin(amp), -1.0, 1.0)) + alpha
+        Rn = np.array([x.normal_force for x in sols], float)[:, None]
+        Rt = np.array([x.tangential_force for x in sols], float)[:, None]
+        return dict(N=Rn * np.cos(psi) + Rt * np.sin(psi), V=-Rn * np.sin(psi) + Rt * np.cos(psi),
+                    m=-2.0 * k * lam * B * np.cos(amp))
+
     def profile(self, sol: PoleSolution, n: int = 201) -> dict:
         """Deformed shape and internal forces along the arc length (numerical, numpy).
 

@@ -1158,7 +1158,7 @@ class Transcription:
             return False
 
     def _to_disk(self) -> bool:
-        """Only uniform meshes of at most nlp_cache.MAX_INTERVALS go to the disk cache."""
+        """Only uniform meshes of at most nlp_cache.MAX_INTERVALS are compiled (nlp_cache)."""
         return self.N <= nlp_cache.MAX_INTERVALS and _uniform(self.frac)
 
     def max_violation(self, w) -> float:

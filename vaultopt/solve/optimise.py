@@ -237,7 +237,7 @@ class _Run:
         if cap and not out["success"] and self.cap != "time":
             self.cap = cap     # the time limit, once hit, is what stopped the run
         out["what"] = what
-        # where the NLP came from: "built", "memory" (this process) or "disk" (nlp_cache)
+        # where the NLP came from: "built", "memory" (this process) or "compiled" (nlp_cache)
         self.solves.append(dict(what=what, mesh_intervals=tr.N, status=out["status"],
                                 iterations=out["iterations"], build_time_s=out["t_build_s"],
                                 solve_time_s=out["t_solve_s"], nlp=out["nlp"]))

@@ -537,18 +537,23 @@ def load_envelope(trajectory: dict, props: PoleProperties, n_s: int = ENVELOPE_S
     s = np.linspace(0.0, props.length, n_s)
     best = {n: np.full(n_s, -np.inf) for n in ("N", "V", "m")}
     when = {n: np.full(n_s, np.nan) for n in ("N", "V", "m")}
-    failed = 0
+    sols, times = [], []
     for i in rows:
         z0 = Z[i] if Z is not None and np.all(np.isfinite(Z[i])) else None
         sol = solver.solve(float(chord[i]), float(M[i]), z0=z0)
-        if not sol.ok:
-            failed += 1
-            continue
-        prof = solver.profile(sol, n=n_s)
+        if sol.ok:
+            sols.append(sol)
+            times.append(t[i])
+    failed = len(rows) - len(sols)
+    if sols:
+        # the loads of every row at once (PoleSolver.loads), the largest over the rows at each
+        # s and the first row where it occurs
+        prof = solver.loads(sols, n=n_s)
         for n, v in (("N", prof["N"]), ("V", np.abs(prof["V"])), ("m", np.abs(prof["m"]))):
-            up = v > best[n]
-            best[n][up] = v[up]
-            when[n][up] = t[i]
+            v = np.where(np.isfinite(v), v, -np.inf)
+            i = np.argmax(v, axis=0)
+            best[n] = v[i, np.arange(n_s)]
+            when[n] = np.where(np.isfinite(best[n]), np.asarray(times)[i], np.nan)
     for n in best:
         best[n][~np.isfinite(best[n])] = np.nan
         # where the load is zero throughout (the moment at the pin) there is no time of it
