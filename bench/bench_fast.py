@@ -2,7 +2,7 @@
 its derivative functions cached on disk, beside the NLP built anew every time (today's code).
 
     python bench/bench_fast.py [--repeats 5] [--baseline-tree DIR] [--no-cli] [--no-point]
-                               [--json bench/fast_results.json]
+                               [--cache DIR] [--json bench/fast_results.json]
 
 In one run, one after the other:
 
@@ -12,8 +12,10 @@ In one run, one after the other:
    machine.)
    (a) from ``--baseline-tree DIR`` if given -- a checkout of the code before this change, e.g.
        ``git archive 2dace27 | tar -x -C /tmp/base`` -- run with ``PYTHONPATH=DIR``;
-   (b) this tree, disk cache warm (one run first fills it, in a temporary ``VAULTOPT_CACHE``);
-   (c) this tree with the disk cache off (``VAULTOPT_NLP_CACHE=0``): the NLP generated.
+   (b) this tree, compiled NLP cache warm (one run first fills it, in ``--cache DIR`` or a
+       temporary ``VAULTOPT_CACHE``, compiling in the run itself: ``VAULTOPT_NLP_COMPILE=wait``,
+       ~1-2 min once per structure and source version);
+   (c) this tree with the NLP cache off (``VAULTOPT_NLP_CACHE=0``): the NLP generated.
    Then where the time of one warm run goes: a driver process times the imports, reading the
    problem, the initial guess (one simulation), the NLP (transcription + derivative functions
    + solver), Ipopt, the verification (re-simulation, every-instant limit check) and writing
@@ -94,9 +96,11 @@ print(json.dumps(T))
 def run_cli(env_extra, out, pythonpath=None):
     """(wall s, CPU s of the child, peak height line) of one `vaultopt optimise` process."""
     env = dict(os.environ, **env_extra)
+    # compiled bytecode kept, as an installed package has it (without it every run compiles
+    # ~50 vaultopt modules from source: ~0.1 s)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
     if pythonpath:
         env["PYTHONPATH"] = pythonpath
-        env["PYTHONDONTWRITEBYTECODE"] = "1"
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "vaultopt", "optimise", str(C.REF), "--out", out,
@@ -115,6 +119,8 @@ def main(argv=None):
     ap.add_argument("--baseline-tree", help="a checkout of the code before this change")
     ap.add_argument("--no-cli", action="store_true")
     ap.add_argument("--no-point", action="store_true")
+    ap.add_argument("--cache", help="the VAULTOPT_CACHE to use and keep (default: a temporary "
+                    "one; its compiled NLP takes ~1-2 min to fill)")
     ap.add_argument("--json", default=str(C.BENCH / "fast_results.json"))
     a = ap.parse_args(argv)
     log = lambda *x: print(*x, flush=True)
@@ -122,14 +128,22 @@ def main(argv=None):
     log(C.versions_line())
     out = dict(machine=C.machine_line(), versions=C.versions_line(), repeats=a.repeats)
     with tempfile.TemporaryDirectory() as tmp:
-        cache = {"VAULTOPT_CACHE": f"{tmp}/cache", "VAULTOPT_NLP_CACHE": "1"}
+        # the measured runs never start a compiler (the warm-up has compiled)
+        cache = {"VAULTOPT_CACHE": a.cache or f"{tmp}/cache", "VAULTOPT_NLP_CACHE": "1",
+                 "VAULTOPT_NLP_COMPILE": "off"}
         if not a.no_cli:
             cases = []
             if a.baseline_tree:
-                cases.append(("baseline tree (NLP built every run)", {}, a.baseline_tree))
-            cases += [("this tree, disk cache warm", cache, None),
-                      ("this tree, default (no disk cache)", {"VAULTOPT_NLP_CACHE": "0"}, None)]
-            run_cli(cache, f"{tmp}/warmup")           # fills the cache
+                cases.append(("baseline tree", {"VAULTOPT_CACHE": f"{tmp}/base-cache"},
+                              a.baseline_tree))
+            cases += [("this tree, compiled NLP cache warm", cache, None),
+                      ("this tree, NLP cache off", {**cache, "VAULTOPT_NLP_CACHE": "0"}, None)]
+            t = time.perf_counter()
+            run_cli({**cache, "VAULTOPT_NLP_COMPILE": "wait"}, f"{tmp}/warmup")   # fills it
+            log(f"warm-up run (compiles the NLP if not in the cache): "
+                f"{time.perf_counter() - t:.1f} s")
+            if a.baseline_tree:
+                run_cli(cases[0][1], f"{tmp}/warmup", a.baseline_tree)  # its integrators
             res = {}
             for i in range(a.repeats):                 # interleaved: the same load for each
                 for name, env, tree in cases:
@@ -142,15 +156,16 @@ def main(argv=None):
                 log(f"1. CLI {name}: wall median {med(walls):.2f} s (runs "
                     f"{', '.join(f'{w:.2f}' for w in walls)}), CPU median {med(cpus):.2f} s")
                 log(f"   {res[name][0][2]}")
-            warm = med(out["cli"]["this tree, disk cache warm"]["wall_s"])
+            warm = med(out["cli"]["this tree, compiled NLP cache warm"]["wall_s"])
             log(f"   target {TARGET_CLI_S} s wall with the cache warm: "
                 + ("met" if warm <= TARGET_CLI_S else f"NOT met ({warm / TARGET_CLI_S:.1f}x)"))
             # where the time of one warm run goes
             phases = []
             for i in range(a.repeats):
+                env = dict(os.environ, **cache)
+                env.pop("PYTHONDONTWRITEBYTECODE", None)
                 r = subprocess.run([sys.executable, "-c", DRIVER, str(C.REF), f"{tmp}/drv"],
-                                   capture_output=True, text=True, env=dict(os.environ, **cache),
-                                   cwd=C.ROOT)
+                                   capture_output=True, text=True, env=env, cwd=C.ROOT)
                 assert r.returncode == 0, r.stderr
                 phases.append(json.loads(r.stdout.strip().splitlines()[-1]))
             out["cli_phases"] = phases
