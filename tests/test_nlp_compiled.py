@@ -56,7 +56,7 @@ def test_compiled_library_gives_the_sx_values_and_optimum(cache):
     built = _values(tr, w0)
     assert tr.nlp_source == "built" and tr.cache_note == ""
     lib = nlp_cache.path_for(tr.key)
-    assert lib.with_suffix(".lock").exists() or lib.exists()      # compiling, in the background
+    assert nlp_cache.lock_path().exists() or lib.exists()      # compiling, in the background
     out = tr.solve(w0, max_iter=500, tol=p.optimisation.tol)
     nlp_cache.wait_background(timeout=600)
     assert [f.name for f in cache.iterdir()] == [lib.name]
@@ -97,7 +97,7 @@ def test_no_compiler_or_a_failed_compile_is_a_note(cache, monkeypatch):
     assert "compiling the NLP failed" in tr.cache_note
     lib = nlp_cache.path_for(tr.key)
     assert lib.with_suffix(".failed").exists() and not lib.exists()
-    assert not lib.with_suffix(".lock").exists() and not list(cache.glob("*.c"))
+    assert not nlp_cache.lock_path().exists() and not list(cache.glob("*.c"))
     STRUCTURES.clear()
     tr = Transcription(_spec(p))
     nlp, fns = tr.derivatives()
@@ -134,13 +134,13 @@ def test_corrupt_library_or_unwritable_cache_falls_back(cache, tmp_path, monkeyp
 
 
 def test_a_live_lock_is_respected_and_a_stale_one_replaced(cache, monkeypatch):
-    """Two runs never compile one structure at once: a lock of a live process means someone
-    else compiles it; a lock whose process is gone is taken over."""
+    """Two runs never compile at once: a lock of a live process means someone else compiles;
+    a lock whose process is gone is taken over."""
     monkeypatch.setenv("VAULTOPT_NLP_COMPILE", "wait")
     monkeypatch.setenv("CC", "false")              # nothing is really compiled here
     p = tiny(optimisation={"mesh_intervals": 2})
     tr = Transcription(_spec(p))
-    lock = nlp_cache.path_for(tr.key).with_suffix(".lock")
+    lock = nlp_cache.lock_path()
     cache.mkdir()
     lock.write_text(str(os.getpid()))              # alive
     tr.derivatives()

@@ -13,9 +13,10 @@ on a quiet machine; mesh 2: ~2 s), so no run waits for it: a run that does not f
 library builds the SX functions as before, writes their C into the cache directory (0.05 s)
 and starts a detached compiler process (``start_compile``: its own session, nice 10, no
 terminal, stdin/stdout/stderr on /dev/null), which compiles to a temporary name and renames the
-library into place, so that a later run finds it. A lock file per structure (``.lock``, its
-process id inside; a stale one -- its process gone, or older than ``LOCK_STALE_S`` -- is
-replaced) keeps two runs from compiling the same structure at once. A failed compile leaves a
+library into place, so that a later run finds it. One lock file per cache directory
+(``lock_path``, its process id inside; a stale one -- its process gone, or older than
+``LOCK_STALE_S`` -- is replaced) keeps two runs from compiling at once (the same structure, or
+two, each needing ~3 GB); a run that finds it taken compiles nothing, a later one will. A failed compile leaves a
 ``.failed`` file with gcc's last words: runs of that structure say so in ``solver.log`` and
 do not try again for ``RETRY_S``. No compiler, an unwritable or corrupt cache: never an error,
 the run goes on with the SX functions and the reason is returned for ``solver.log``.
@@ -113,6 +114,12 @@ def path_for(structure_key: str) -> Path:
     return cache_dir() / f"{PREFIX}{file_key(structure_key)}{SUFFIX}"
 
 
+def lock_path() -> Path:
+    """The lock of the compiler: one at a time per cache directory (gcc takes ~3 GB at mesh 12;
+    a developer editing and running would otherwise start one per source version)."""
+    return cache_dir() / f"{PREFIX}compiling.lock"
+
+
 def _side(path: Path, ext: str) -> Path:
     return path.with_suffix(ext)
 
@@ -160,9 +167,9 @@ def start_compile(structure_key: str, functions: dict) -> str:
             return ("no C compiler (gcc) found: the NLP is not compiled, and every run of it "
                     "generates its derivatives (~1 s)")
         path.parent.mkdir(parents=True, exist_ok=True)
-        lock = _take_lock(_side(path, ".lock"))
+        lock = _take_lock(lock_path())
         if lock is None:
-            return ""                         # another run is compiling this structure
+            return ""                         # another run is compiling (this or another NLP)
         # (the generator's name must be a C identifier)
         cg = ca.CodeGenerator(f"{C_PREFIX}{file_key(structure_key)}_{os.getpid()}.c",
                               {"with_header": False})
