@@ -184,10 +184,18 @@ def start_compile(structure_key: str, functions: dict) -> str:
             lock = None                       # compile() removes it
             why = compile_library(*args)
             return f"compiling the NLP failed ({why})" if why else ""
-        proc = subprocess.Popen(
-            [sys.executable, "-m", "vaultopt.solve.nlp_cache", *args],
-            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-            cwd=str(path.parent), start_new_session=True, close_fds=True)
+        # this vaultopt, also when it runs from a source tree that is not installed
+        root = str(Path(__file__).resolve().parents[2])
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+            x for x in (root, os.environ.get("PYTHONPATH", "")) if x))
+        try:
+            proc = subprocess.Popen(
+                [sys.executable, "-m", "vaultopt.solve.nlp_cache", *args],
+                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                cwd=str(path.parent), env=env, start_new_session=True, close_fds=True)
+        except Exception:
+            _remove(c_file)
+            raise
         lock = None                           # the compiler process removes it
         _BACKGROUND.append(proc)
         return ""
