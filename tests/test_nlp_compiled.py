@@ -47,8 +47,9 @@ def _values(tr, w):
 
 
 def test_compiled_library_gives_the_sx_values_and_optimum(cache):
-    """The first process builds the SX functions and starts a background compile (lock file
-    while it runs; afterwards one library and nothing else in the cache); the next process
+    """The first process builds the SX functions and starts a background compiler, which waits
+    for the process's end (lock file meanwhile; afterwards one library and nothing else in the
+    cache); the next process
     loads the library: the same function values (1e-12) and the same optimum."""
     p = tiny(optimisation={"mesh_intervals": 2})
     tr = Transcription(_spec(p))
@@ -58,6 +59,8 @@ def test_compiled_library_gives_the_sx_values_and_optimum(cache):
     lib = nlp_cache.path_for(tr.key)
     assert nlp_cache.lock_path().exists() or lib.exists()      # compiling, in the background
     out = tr.solve(w0, max_iter=500, tol=p.optimisation.tol)
+    # the compiler waits for the end of this process (here: wait_background) before it starts
+    assert not lib.exists() and not list(cache.glob("*.so.tmp"))
     nlp_cache.wait_background(timeout=600)
     assert [f.name for f in cache.iterdir()] == [lib.name]
 

@@ -12,8 +12,9 @@ Compiling is slow (the reference NLP, mesh 12: 24 MB of C, gcc -O0 ~65 s and ~1.
 on a quiet machine; mesh 2: ~2 s), so no run waits for it: a run that does not find its
 library builds the SX functions as before, writes their C into the cache directory (0.05 s)
 and starts a detached compiler process (``start_compile``: its own session, nice 10, no
-terminal, stdin/stdout/stderr on /dev/null), which compiles to a temporary name and renames the
-library into place, so that a later run finds it. One lock file per cache directory
+terminal, stdout/stderr on /dev/null), which waits for that run to end (its stdin, a pipe the
+run holds, closes; at most ``PARENT_WAIT_S``), so that it never slows the run, then compiles to
+a temporary name and renames the library into place, so that a later run finds it. One lock file per cache directory
 (``lock_path``, its process id inside; a stale one -- its process gone, or older than
 ``LOCK_STALE_S`` -- is replaced) keeps two runs from compiling at once (the same structure, or
 two, each needing ~3 GB); a run that finds it taken compiles nothing, a later one will. A failed compile leaves a
@@ -42,6 +43,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import select
 import shutil
 import subprocess
 import sys
@@ -70,6 +72,9 @@ LOCK_STALE_S = 3600.0
 RETRY_S = 86400.0
 #: the compiler is stopped after this, s
 COMPILE_TIMEOUT_S = 1800.0
+#: the compiler waits for the end of the run that started it (a long Python session, a sweep:
+#: at most this long), s
+PARENT_WAIT_S = 600.0
 PREFIX, SUFFIX, C_PREFIX = "nlp-", ".so", "nlp_"
 
 #: compiler processes started by this process (``wait_background`` waits for them)
@@ -189,9 +194,11 @@ def start_compile(structure_key: str, functions: dict) -> str:
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(
             x for x in (root, os.environ.get("PYTHONPATH", "")) if x))
         try:
+            # stdin a pipe that this process holds open: the compiler starts when it closes,
+            # i.e. when this run ends (or ``wait_background``), so it never slows the run
             proc = subprocess.Popen(
                 [sys.executable, "-m", "vaultopt.solve.nlp_cache", *args],
-                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 cwd=str(path.parent), env=env, start_new_session=True, close_fds=True)
         except Exception:
             _remove(c_file)
@@ -277,9 +284,22 @@ def compile_library(cc: str, c_file: str, target: str, lock: str) -> str:
 
 
 def wait_background(timeout: float | None = None) -> None:
-    """Wait for the compiler processes this process started (tests; a sweep's end)."""
+    """Let the compiler processes this process started begin (they wait for this process's
+    end otherwise) and wait for them (tests, benchmarks)."""
     while _BACKGROUND:
-        _BACKGROUND.pop().wait(timeout)
+        proc = _BACKGROUND.pop()
+        proc.stdin.close()
+        proc.wait(timeout)
+
+
+def _wait_for_parent(limit_s: float) -> None:
+    """Block until stdin (the starting process's pipe) closes, at most ``limit_s``."""
+    fd = sys.stdin.fileno()
+    end = time.monotonic() + limit_s
+    while time.monotonic() < end:
+        ready, _, _ = select.select([fd], [], [], max(0.0, end - time.monotonic()))
+        if ready and not os.read(fd, 4096):
+            return                               # EOF: the run has ended
 
 
 def _prune(folder: Path) -> None:
@@ -329,4 +349,5 @@ if __name__ == "__main__":    # the detached compiler process of start_compile
         os.nice(10)
     except OSError:
         pass
+    _wait_for_parent(PARENT_WAIT_S)
     compile_library(*sys.argv[1:5])
