@@ -8,22 +8,23 @@ as one shared library per structure, C written by CasADi's ``CodeGenerator`` and
 gcc, which the next run loads with ``casadi.external`` in milliseconds (and evaluates 2-3x
 faster than CasADi's SX virtual machine; docs/benchmarks.md).
 
-Compiling is slow (the reference NLP, mesh 12: 24 MB of C, gcc -O0 ~65 s and ~1.6 GB of memory
-on a quiet machine; mesh 2: ~2 s), so no run waits for it: a run that does not find its
+Compiling is slow (the reference NLP, mesh 12: 27 MB of C, gcc -O0 ~80 s and ~3.2 GB of memory
+under load; mesh 2: 4 MB, ~6-14 s), so no run waits for it: a run that does not find its
 library builds the SX functions as before, writes their C into the cache directory (0.05 s)
 and starts a detached compiler process (``start_compile``: its own session, nice 10, no
 terminal, stdout/stderr on /dev/null), which waits for that run to end (its stdin, a pipe the
-run holds, closes; at most ``PARENT_WAIT_S``), so that it never slows the run, then compiles to
-a temporary name and renames the library into place, so that a later run finds it. One lock file per cache directory
-(``lock_path``, its process id inside; a stale one -- its process gone, or older than
-``LOCK_STALE_S`` -- is replaced) keeps two runs from compiling at once (the same structure, or
-two, each needing ~3 GB); a run that finds it taken compiles nothing, a later one will. A failed compile leaves a
-``.failed`` file with gcc's last words: runs of that structure say so in ``solver.log`` and
-do not try again for ``RETRY_S``. No compiler, an unwritable or corrupt cache: never an error,
-the run goes on with the SX functions and the reason is returned for ``solver.log``.
+run holds, closes; at most ``PARENT_WAIT_S``), so that it never slows the run, then compiles
+to a temporary name and renames the library into place, so that a later run finds it. One
+lock file per cache directory (``lock_path``, its process id inside; a stale one -- its
+process gone, or older than ``LOCK_STALE_S`` -- is replaced) keeps two runs from compiling at
+once (the same structure, or two, each needing ~3 GB); a run that finds it taken compiles
+nothing, a later one will. A failed compile leaves a ``.failed`` file with gcc's last words:
+runs of that structure say so in ``solver.log`` and do not try again for ``RETRY_S``. No
+compiler, an unwritable or corrupt cache: never an error, the run goes on with the SX
+functions and the reason is returned for ``solver.log``.
 
 Where: the cache directory of ``solve/compiled.py`` (``$VAULTOPT_CACHE``, else
-``$XDG_CACHE_HOME/vaultopt``, else ``~/.cache/vaultopt``), files ``nlp-<key>.so`` (~10-20 MB at
+``$XDG_CACHE_HOME/vaultopt``, else ``~/.cache/vaultopt``), files ``nlp-<key>.so`` (26 MB at
 mesh 12); nothing is written anywhere else. The key (``file_key``) is a hash of the structure,
 the CasADi version, the vaultopt version and the source of the vaultopt package (a changed model
 or transcription never loads a stale library). Only uniform meshes of at most ``MAX_INTERVALS``

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -85,7 +86,12 @@ def _build():
     return chord, g_jac, solve
 
 
-CHORD_JAC_F, FIXED_FORCE_JAC_F, FIXED_FORCE_SOLVE_F = _build()
+@lru_cache(maxsize=1)
+def functions():
+    """(chord Jacobians, fixed-force Jacobians, fixed-force Newton solve): the CasADi functions
+    of the curves, built on first use (~50 ms that writing a result's pole envelope, which
+    imports this module, does not need)."""
+    return _build()
 
 
 def _par(props: PoleProperties, chord: float, moment: float) -> np.ndarray:
@@ -170,7 +176,7 @@ CHORD_COLUMNS = ("curve", "moment_Nm", "moment_ratio", "chord_m", "chord_shorten
 def chord_slope(props: PoleProperties, sol) -> float:
     """dRn/dl (N/m) at a solved pole state at fixed end moment (implicit-function theorem on the
     residuals: dRn/dl = Rn_l - Rn_z r_z^-1 r_l). The chord stiffness is -dRn/dl = dRn/d(delta)."""
-    rz, rl, nz, nl = (np.array(a) for a in CHORD_JAC_F(sol.z, _par(props, sol.chord,
+    rz, rl, nz, nl = (np.array(a) for a in functions()[0](sol.z, _par(props, sol.chord,
                                                                     sol.moment)))
     return float(nl[0, 0] - (nz @ np.linalg.solve(rz, rl))[0, 0])
 
@@ -314,7 +320,7 @@ def _small_angle_start(props: PoleProperties, Rn: float, theta: float) -> np.nda
 
 
 def _fixed_force_newton(props, Rn, theta, w0):
-    w, res = FIXED_FORCE_SOLVE_F(w0, _fixed_force_q(props, Rn, theta))
+    w, res = functions()[2](w0, _fixed_force_q(props, Rn, theta))
     w, res = np.array(w).ravel(), float(res)
     return w, res if math.isfinite(res) else math.inf
 
@@ -343,7 +349,7 @@ def _fixed_force_why(props, w, res):
 def bending_slope(props: PoleProperties, Rn: float, theta: float, w) -> float:
     """dM/dtheta (N m/rad) at fixed normal force along the solution w (implicit-function
     theorem: dw/dtheta = -G_w^-1 G_theta)."""
-    Gw, Gt = (np.array(a) for a in FIXED_FORCE_JAC_F(w, _fixed_force_q(props, Rn, theta)))
+    Gw, Gt = (np.array(a) for a in functions()[1](w, _fixed_force_q(props, Rn, theta)))
     return float(-np.linalg.solve(Gw, Gt)[4, 0])
 
 
