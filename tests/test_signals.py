@@ -169,3 +169,24 @@ def test_a_lost_interrupt_still_stops(tmp_path, monkeypatch, capsys):
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
         "vaultopt simulate: interrupted (SIGINT); nothing written")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_signal_lost_during_the_package_imports_still_ends_them():
+    """vaultopt/__init__.py imports inside _interrupt.interruptible_imports: a SIGINT whose
+    KeyboardInterrupt a C extension swallowed (as CasADi's SWIG layer can) still ends the
+    imports with KeyboardInterrupt; Python's handler is back afterwards."""
+    from vaultopt._interrupt import interruptible_imports
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with interruptible_imports():
+                try:
+                    os.kill(os.getpid(), signal.SIGINT)
+                    time.sleep(1.0)
+                except KeyboardInterrupt:
+                    pass                          # lost
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        with interruptible_imports():             # no signal: nothing raised
+            pass
+    finally:
+        signal.signal(signal.SIGINT, old)

@@ -28,22 +28,28 @@ import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from vaultopt._version import __version__
-from vaultopt.model.pole import PoleProperties, Spring
-from vaultopt.model.torques import TorqueProfile
-from vaultopt.problem import Problem, ProblemError, load_problem, problem_from_dict
-from vaultopt.problem.keys import get_key, set_keys
-from vaultopt.reporting.runs import Run, load_runs
-from vaultopt.results import (Result, ResultError, check_out_dir, init_from_result, input_files,
-                              load_result, replay, write_optimisation, write_simulation)
-from vaultopt.solve import optimise as solve_optimise
-from vaultopt.solve import robust as solve_robust
-from vaultopt.solve import pole_choice
-from vaultopt.solve.optimise import OptimiseResult
-from vaultopt.results.sweep_store import load_sweep
-from vaultopt.solve.simulate import SimResult
-from vaultopt.solve.sweep import SweepTable
-from vaultopt.solve.workflows import simulate_problem
+from vaultopt._interrupt import interruptible_imports
+
+# a Ctrl-C during these imports (CasADi functions are built at import) always ends them
+with interruptible_imports():
+    from vaultopt._version import __version__
+    from vaultopt.model.pole import PoleProperties, Spring
+    from vaultopt.model.torques import TorqueProfile
+    from vaultopt.problem import Problem, ProblemError, load_problem, problem_from_dict
+    from vaultopt.problem.keys import get_key, set_keys
+    from vaultopt.reporting.runs import Run, load_runs
+    from vaultopt.results import (Result, ResultError, check_out_dir, init_from_result,
+                                  input_files, load_result, replay, write_optimisation,
+                                  write_simulation)
+    from vaultopt.solve import optimise as solve_optimise
+    from vaultopt.solve import robust as solve_robust
+    from vaultopt.solve import pole_choice
+    from vaultopt.solve.optimise import OptimiseResult
+    from vaultopt.results.sweep_store import load_sweep
+    from vaultopt.solve.simulate import SimResult
+    from vaultopt.solve.sweep import SweepTable
+    from vaultopt.solve.workflows import simulate_problem
+
 
 __all__ = ["__version__", "load_problem", "problem_from_dict", "simulate", "optimise", "replay",
            "write_simulation", "write_optimisation", "load_result", "compare", "export",

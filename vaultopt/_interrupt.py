@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import threading
 
 _requested: list[int] = []
 
@@ -57,3 +58,29 @@ def handle_signals():
         for s, h in old.items():
             signal.signal(s, h)
         _requested.clear()
+
+
+@contextlib.contextmanager
+def interruptible_imports():
+    """For the package's imports (``vaultopt/__init__.py``): a SIGINT during the block ends it
+    with KeyboardInterrupt, as Python's default handler does, also when the exception was lost
+    inside a C extension (CasADi's SWIG layer clears Python errors while it tries overloads, and
+    the package builds CasADi functions at import). Only where Python's default handler is in
+    place, in the main thread; the handler is restored at the end."""
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield
+        return
+    got = []
+
+    def record(signum, frame):
+        got.append(signum)
+        signal.default_int_handler(signum, frame)
+
+    signal.signal(signal.SIGINT, record)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if got:
+        raise KeyboardInterrupt

@@ -144,7 +144,10 @@ def main(argv=None) -> int:
         stop = _Stop()
         try:
             argv = sys.argv[1:] if argv is None else list(argv)
-            parser = build_parser(_command(argv))
+            command = _command(argv)
+            # named already while its module is imported (a signal then names the command)
+            stop.command = command if command in COMMANDS else ""
+            parser = build_parser(command)
             a = parser.parse_args(argv)
             if not getattr(a, "command", None):
                 parser.print_help()
