@@ -187,7 +187,7 @@ def start_compile(structure_key: str, functions: dict) -> str:
         c_file = Path(cg.generate(str(path.parent) + os.sep))
         args = [cc, str(c_file), str(path), str(lock)]
         if compile_mode() == "wait":
-            lock = None                       # compile() removes it
+            lock = None                       # compile_library removes it
             why = compile_library(*args)
             return f"compiling the NLP failed ({why})" if why else ""
         # this vaultopt, also when it runs from a source tree that is not installed
@@ -350,5 +350,6 @@ if __name__ == "__main__":    # the detached compiler process of start_compile
         os.nice(10)
     except OSError:
         pass
+    Path(sys.argv[4]).write_text(str(os.getpid()))   # the lock is this process's from now on
     _wait_for_parent(PARENT_WAIT_S)
     compile_library(*sys.argv[1:5])
