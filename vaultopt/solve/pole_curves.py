@@ -38,11 +38,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
-import scipy.special as sps
 
+from vaultopt.model.elliptic import ELLIP_FE, ELLIP_KE
 from vaultopt.model.pole import (K_MAX, P_MAX, PHI_MAX, PHI_MIN, PoleProperties, PoleSolver,
                                  pole_outputs, residuals)
 
@@ -85,7 +86,12 @@ def _build():
     return chord, g_jac, solve
 
 
-CHORD_JAC_F, FIXED_FORCE_JAC_F, FIXED_FORCE_SOLVE_F = _build()
+@lru_cache(maxsize=1)
+def functions():
+    """(chord Jacobians, fixed-force Jacobians, fixed-force Newton solve): the CasADi functions
+    of the curves, built on first use (~50 ms that writing a result's pole envelope, which
+    imports this module, does not need)."""
+    return _build()
 
 
 def _par(props: PoleProperties, chord: float, moment: float) -> np.ndarray:
@@ -170,7 +176,7 @@ CHORD_COLUMNS = ("curve", "moment_Nm", "moment_ratio", "chord_m", "chord_shorten
 def chord_slope(props: PoleProperties, sol) -> float:
     """dRn/dl (N/m) at a solved pole state at fixed end moment (implicit-function theorem on the
     residuals: dRn/dl = Rn_l - Rn_z r_z^-1 r_l). The chord stiffness is -dRn/dl = dRn/d(delta)."""
-    rz, rl, nz, nl = (np.array(a) for a in CHORD_JAC_F(sol.z, _par(props, sol.chord,
+    rz, rl, nz, nl = (np.array(a) for a in functions()[0](sol.z, _par(props, sol.chord,
                                                                     sol.moment)))
     return float(nl[0, 0] - (nz @ np.linalg.solve(rz, rl))[0, 0])
 
@@ -302,10 +308,9 @@ def _small_angle_start(props: PoleProperties, Rn: float, theta: float) -> np.nda
     th0, thL = -rho * theta - alpha, -theta - alpha         # tangent from the force direction
     k = min(abs(math.sin(th0 / 2.0)), 0.99)
     s = max(-1.0, min(1.0, -math.sin(thL / 2.0) / k))
-    m = k * k
     best = None
     for ph in (math.asin(s), math.pi - math.asin(s)):
-        p = float(sps.ellipkinc(ph, m) + sps.ellipk(m))
+        p = float(ELLIP_FE(ph, k)[0] + ELLIP_KE(k)[0])     # F(ph, k) + K(k)
         R = (p / L) ** 2 * B
         err = abs(R - math.hypot(Rn, M / L)) / max(R, 1e-300)
         if best is None or err < best[0]:
@@ -315,7 +320,7 @@ def _small_angle_start(props: PoleProperties, Rn: float, theta: float) -> np.nda
 
 
 def _fixed_force_newton(props, Rn, theta, w0):
-    w, res = FIXED_FORCE_SOLVE_F(w0, _fixed_force_q(props, Rn, theta))
+    w, res = functions()[2](w0, _fixed_force_q(props, Rn, theta))
     w, res = np.array(w).ravel(), float(res)
     return w, res if math.isfinite(res) else math.inf
 
@@ -344,7 +349,7 @@ def _fixed_force_why(props, w, res):
 def bending_slope(props: PoleProperties, Rn: float, theta: float, w) -> float:
     """dM/dtheta (N m/rad) at fixed normal force along the solution w (implicit-function
     theorem: dw/dtheta = -G_w^-1 G_theta)."""
-    Gw, Gt = (np.array(a) for a in FIXED_FORCE_JAC_F(w, _fixed_force_q(props, Rn, theta)))
+    Gw, Gt = (np.array(a) for a in functions()[1](w, _fixed_force_q(props, Rn, theta)))
     return float(-np.linalg.solve(Gw, Gt)[4, 0])
 
 
@@ -538,18 +543,23 @@ def load_envelope(trajectory: dict, props: PoleProperties, n_s: int = ENVELOPE_S
     s = np.linspace(0.0, props.length, n_s)
     best = {n: np.full(n_s, -np.inf) for n in ("N", "V", "m")}
     when = {n: np.full(n_s, np.nan) for n in ("N", "V", "m")}
-    failed = 0
+    sols, times = [], []
     for i in rows:
         z0 = Z[i] if Z is not None and np.all(np.isfinite(Z[i])) else None
         sol = solver.solve(float(chord[i]), float(M[i]), z0=z0)
-        if not sol.ok:
-            failed += 1
-            continue
-        prof = solver.profile(sol, n=n_s)
+        if sol.ok:
+            sols.append(sol)
+            times.append(t[i])
+    failed = len(rows) - len(sols)
+    if sols:
+        # the loads of every row at once (PoleSolver.loads), the largest over the rows at each
+        # s and the first row where it occurs
+        prof = solver.loads(sols, n=n_s)
         for n, v in (("N", prof["N"]), ("V", np.abs(prof["V"])), ("m", np.abs(prof["m"]))):
-            up = v > best[n]
-            best[n][up] = v[up]
-            when[n][up] = t[i]
+            v = np.where(np.isfinite(v), v, -np.inf)
+            i = np.argmax(v, axis=0)
+            best[n] = v[i, np.arange(n_s)]
+            when[n] = np.where(np.isfinite(best[n]), np.asarray(times)[i], np.nan)
     for n in best:
         best[n][~np.isfinite(best[n])] = np.nan
         # where the load is zero throughout (the moment at the pin) there is no time of it
