@@ -45,7 +45,8 @@ def _small(robust=SMALL, mesh=8, refinements=0):
 
 @pytest.fixture(scope="module")
 def small():
-    """The small case with one continuation step (x 1/2) instead of three (test time)."""
+    """The small case (solved straight from the plain optimum; one continuation step, x 1/2,
+    instead of three should that fail: test time)."""
     p = _small()
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(rb, "CONTINUATION", (0.5,))
@@ -152,6 +153,18 @@ def test_combined_derivatives_match_casadi():
     L = 0.7 * nlp.J + ca.dot(ca.DM(lam), nlp.g)
     Href = np.triu(ca.Function("h", [nlp.w], [ca.hessian(L, nlp.w)[0]])(w0).full())
     assert np.max(np.abs(H - Href)) <= 1e-7 * max(1.0, np.max(np.abs(Href)))
+    # a second NLP of the same problem with other torque scales (a continuation step) reuses
+    # the signatures (their derivatives are generated once); another pole does not
+    assert len(nlp.sigs) == 2
+    half = rb.scenarios(rb.scaled_robust(p.optimisation.robust, 0.5),
+                        wf.model_for(p).joint_names)
+    half = [half[0], half[1], half[-2], half[-1]]
+    nlp2, _ = rb._build(run, p, half, prof, h, g)
+    assert {k: v for k, v in nlp2.sigs.items()} == nlp.sigs
+    assert all(a is b for a, b in zip(nlp2.trs, nlp.trs))
+    stiff = rb.Scenario("B -5%", "", (1.0, 1.0), stiffness_factor=0.95)
+    assert rb._signature(p, 4, stiff, False) is not rb._signature(p, 4, scs[0], False)
+    assert rb._signature(p, 4, scs[1], False) is rb._signature(p, 4, scs[0], False)
 
 
 def _check_scenarios(res, n):
@@ -185,10 +198,36 @@ def test_small_robust_optimum_scenario_by_scenario(small):
     assert res.converged and res.stats["verified"] and res.robust["all_valid"], res.message
     assert [e["case"] for e in res.robust["scenarios"]] == ["nominal", "shift -5 ms",
                                                             "shift +5 ms"]
-    # the continuation step (the profile -/+2.5 ms) converged and was verified on its own
-    (c,) = res.robust["continuation"]
-    assert c["fraction"] == 0.5 and c["status"] == "Solve_Succeeded" and c["verified"]
-    assert c["all_valid"] and c["worst_resimulated_m"] >= res.robust["worst_height_m"] - 0.01
+    # solved straight from the plain optimum's scenario re-simulations: no continuation
+    d = res.robust["direct"]
+    assert d["converged"] and d["status"] == "Solve_Succeeded" and d["iterations"] > 0
+    assert res.robust["continuation"] == []
+    assert res.stats["solves"][1]["what"] == "robust, straight from the plain optimum"
+
+
+def test_continuation_when_the_direct_solve_fails(monkeypatch):
+    """When the full set straight from the plain optimum does not converge (here: one
+    iteration allowed), the continuation runs from the same start (x 1/2, its solution
+    re-simulated) and the full set from its solution; the attempt is recorded and its
+    iteration cap is no cap of the run. (Mesh 5 for test time: the mechanism, not the
+    verification, which the mesh-8 case checks; on mesh 5 the re-simulations differ by
+    5-10 mm and break a limit.)"""
+    p = _small(mesh=5)
+    monkeypatch.setattr(rb, "CONTINUATION", (0.5,))
+    monkeypatch.setattr(rb, "DIRECT_ITER", 1)
+    res = rb.optimise_robust(p)
+    b = res.robust
+    assert b["direct"] == {"status": "Maximum_Iterations_Exceeded", "iterations": 1,
+                           "converged": False}
+    (c,) = b["continuation"]
+    assert c["fraction"] == 0.5 and c["status"] == "Solve_Succeeded"
+    assert c["worst_case"] in ("shift -2.5 ms", "shift +2.5 ms", "nominal")
+    assert c["worst_resimulated_m"] >= b["worst_height_m"] - 0.01
+    whats = [s["what"] for s in res.stats["solves"]]
+    assert whats[1:4] == ["robust, straight from the plain optimum",
+                          "robust, perturbations x 0.5", "robust"]
+    assert res.stats["cap"] is None and res.stats["max_iter"] == p.optimisation.max_iter
+    assert b["history"][0]["status"] == "Solve_Succeeded" and len(b["scenarios"]) == 3
 
 
 def test_scaled_robust_and_words():

@@ -48,6 +48,7 @@ import logging
 import math
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 from types import SimpleNamespace
 
@@ -81,7 +82,12 @@ EDGE = 1e-5         #: s, a release this close to its segment's edge moves to th
 #: Hessian, which rules out the curvature) and crept to the optimum with short steps. Measured on
 #: the 3-scenario test case (shift -/+5 ms, 9 knot intervals): 736 iterations (212 s, under
 #: load) at 1e-6, 37 iterations (4.8 s) at 1e-3, the same optimum within 1 cm.
-IPOPT_OPTIONS = {"mumps_pivtol": 1e-3}
+#: The bound multipliers start at mu / (distance to the bound) ("mu-based") instead of 1: the
+#: start (the perturbed re-simulations) lies far inside many bounds. Measured on the half set
+#: (9 scenarios, mesh 10, straight from the plain optimum): 76 iterations against 99, to a
+#: higher optimum (worst case 6.249 m against 6.237 m, nominal 6.380 m against 6.357 m); the
+#: 3-scenario test case 74 against 73 iterations, the same optimum.
+IPOPT_OPTIONS = {"mumps_pivtol": 1e-3, "bound_mult_init_method": "mu-based"}
 #: How far inside omega_max the robust NLP keeps every angular velocity (a fraction). The
 #: scenarios push the wrist rate at release onto its limit, and there the re-simulation differs
 #: most from the collocation (near the straight pole the wrist rate rises like 1/sqrt(L - l):
@@ -89,8 +95,21 @@ IPOPT_OPTIONS = {"mumps_pivtol": 1e-3}
 #: Measured without it: -10.2 rad/s re-simulated against the NLP's -10 (3 scenarios, mesh 8)
 #: and -10.4 to -10.56 (9 scenarios at a third of the default perturbations, mesh 8).
 OMEGA_MARGIN = 0.06
+#: Ipopt options of the solve again with a release moved (a start from the solution before):
+#: a small initial barrier parameter. Measured (half set, 9 scenarios, mesh 10): 42 iterations
+#: with Ipopt's mu_init 0.1, 33 with 1e-4, 37 with 1e-3, 58 with 1e-4 and the start pushed
+#: only 1e-6 inside its bounds (bound_push, bound_frac).
+RELAYOUT_OPTIONS = {"mu_init": 1e-4}
 #: the steps of the continuation in the size of the perturbations (``_continuation``)
 CONTINUATION = (1 / 3, 1 / 2, 2 / 3)
+#: The full set is first solved straight from the plain optimum (``_direct``), within this
+#: share of the time left and DIRECT_ITER iterations; the continuation runs only when that
+#: fails. Measured (half set, 9 scenarios, mesh 10, from the plain optimum): 76 iterations
+#: (99 before the multipliers' start of IPOPT_OPTIONS); the defaults from the plain optimum
+#: did not converge: a local infeasibility after 341 iterations (before the margin and the
+#: continuation), 164 iterations in 159 s (its share of 0.25 then, under load) now.
+DIRECT_SHARE = 0.1
+DIRECT_ITER = 200
 #: the share of the time left that one continuation step may take (measured: a failing step,
 #: x 2/3 of the defaults, took 578 s for 66 iterations; a converging one 20-45 s)
 STEP_SHARE = 0.25
@@ -253,13 +272,7 @@ class RobustNLP(Transcription):
             nk = len(lay.points(h0, sc.shift, 10.0)) - 1
             key = (nk, sc.stiffness_factor, sc.speed_shift)
             if key not in self.sigs:
-                sp = dataclasses.replace(
-                    _spec(problem, np.full(nk, 1.0 / nk), elastic),
-                    stiffness=problem.pole.stiffness * sc.stiffness_factor,
-                    x0=perturbed_takeoff(problem.takeoff_state_before_plant, self.m.nq, sc),
-                    interval_bounds=(H_MIN, o.T_max))
-                tr = call(Transcription, sp, reuse=False)   # its own numbers, kept
-                self.sigs[key] = _Signature(tr)
+                self.sigs[key] = _signature(problem, nk, sc, elastic)
             self.trs.append(self.sigs[key].tr)
         # -- the decision vector: shared (h, P, z), then each scenario's
         n_sh = 1 + n_knots * nu + (1 if worst else 0)
@@ -371,6 +384,12 @@ class RobustNLP(Transcription):
     def solve(self, w0, options=None, **kw):
         """Transcription.solve with the robust NLP's Ipopt options (``IPOPT_OPTIONS``)."""
         return super().solve(w0, options={**IPOPT_OPTIONS, **(options or {})}, **kw)
+
+    def objective_value(self, w) -> float:
+        """The robust objective's own term at w, without the regularisation (lower is better):
+        the largest scenario objective ("worst"), or their mean."""
+        objs = np.asarray(call(self.obj_f, w)).ravel()
+        return float(np.max(objs) if self.objective == "worst" else np.mean(objs))
 
     def sigs_of(self, tr):
         return next(s for s in self.sigs.values() if s.tr is tr)
@@ -501,6 +520,39 @@ class RobustNLP(Transcription):
 
 
 _PARTS = ("U", "H", "T", "B", "L", "speed", "angle")
+
+#: The signatures built in this process, the most recently used last (``_signature``).
+#: A signature depends on the problem, its number of intervals, its pole and take-off, never on
+#: the torque scales or the time shift (those are in the links), so the steps of the
+#: continuation, a moved release and a later robust run of the same problem reuse it instead of
+#: generating its derivatives again (measured: 1.3 s per signature, two for the 9 scenarios).
+SIGNATURES = OrderedDict()
+SIGNATURES_KEPT = 4   #: signatures kept (each a few tens of MB of SX functions)
+_SIGNATURES_LOCK = threading.Lock()
+
+
+def _signature(problem: Problem, nk: int, sc: Scenario, elastic: bool) -> "_Signature":
+    """The signature of scenario ``sc`` on ``nk`` intervals, from ``SIGNATURES`` or built."""
+    key = (problem, nk, sc.stiffness_factor, sc.speed_shift, bool(elastic), OMEGA_MARGIN, H_MIN)
+    with _SIGNATURES_LOCK:
+        sig = SIGNATURES.get(key)
+        if sig is not None:
+            SIGNATURES.move_to_end(key)
+            return sig
+    o = problem.optimisation
+    sp = dataclasses.replace(
+        _spec(problem, np.full(nk, 1.0 / nk), elastic),
+        stiffness=problem.pole.stiffness * sc.stiffness_factor,
+        x0=perturbed_takeoff(problem.takeoff_state_before_plant,
+                             wf.model_for(problem).nq, sc),
+        interval_bounds=(H_MIN, o.T_max))
+    tr = call(Transcription, sp, reuse=False)   # its own numbers, kept
+    sig = _Signature(tr)
+    with _SIGNATURES_LOCK:
+        SIGNATURES[key] = sig
+        while len(SIGNATURES) > SIGNATURES_KEPT:
+            SIGNATURES.popitem(last=False)
+    return sig
 
 
 class _Signature:
@@ -731,8 +783,13 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
     nominal_cols = plain.sim.columns
     guesses = _guesses(run, problem, scs, prof, T0, nominal_cols)
     notes, history = [], []
-    prof, h, guesses, continuation = _continuation(run, problem, robust, names, scs, prof, h,
-                                                   guesses)
+    # 3. the full set straight from the plain optimum's scenario re-simulations; only when that
+    # fails, the continuation in the size of the perturbations (from the same start)
+    first, direct = _direct(run, problem, scs, prof, h, guesses)
+    continuation = []
+    if first is None:
+        prof, h, guesses, continuation = _continuation(run, problem, robust, names, scs, prof,
+                                                       h, guesses)
     stuck = bool(continuation) and continuation[-1]["nlp_worst_height_m"] is None
     layouts = None
     nlp = None
@@ -740,29 +797,51 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
     for attempt in range(o.max_refinements + 1):
         relayouts, ok_solve = 0, None
         while True:
-            nlp, w0 = _build(run, problem, scs, prof, h, guesses, layouts=layouts)
-            log.info(f"robust NLP: {len(scs)} scenarios, {nlp.n_p} knot intervals of "
-                     f"{h * 1000:.1f} ms, {nlp.w.shape[0]} variables, {nlp.g.shape[0]} "
-                     "constraints")
-            if attempt == 0 and relayouts == 0 and stuck:
-                # a smaller set already failed: straight to the feasibility phase of the full
-                # set (which solves the problem itself when it finds every slack zero);
-                # measured, the direct solve after a failed x 2/3 step ran 484 s without a
-                # verdict and left the feasibility phase 42 s
-                log.info("a continuation step failed: the full set goes to its feasibility "
-                         "phase")
-                out = dict(w=w0, success=False, iterations=0,
-                           status="Not_Solved (a smaller perturbation set failed)",
-                           constraint_violation=call(nlp.max_violation, w0),
-                           n_variables=int(nlp.w.shape[0]), n_constraints=int(nlp.g.shape[0]))
-                break
-            out = run.solve(nlp, w0, "robust" if attempt == 0 else "robust, finer knots",
-                            share=FIRST_SOLVE_SHARE if attempt == 0 and relayouts == 0 else 1.0)
+            if first is not None and attempt == 0 and relayouts == 0:
+                nlp, out = first        # the direct solve converged: its solution
+            else:
+                nlp, w0 = _build(run, problem, scs, prof, h, guesses, layouts=layouts)
+                log.info(f"robust NLP: {len(scs)} scenarios, {nlp.n_p} knot intervals of "
+                         f"{h * 1000:.1f} ms, {nlp.w.shape[0]} variables, {nlp.g.shape[0]} "
+                         "constraints")
+                if attempt == 0 and relayouts == 0 and stuck:
+                    # a smaller set already failed: straight to the feasibility phase of the
+                    # full set (which solves the problem itself when it finds every slack
+                    # zero); measured, the direct solve after a failed x 2/3 step ran 484 s
+                    # without a verdict and left the feasibility phase 42 s
+                    log.info("a continuation step failed: the full set goes to its "
+                             "feasibility phase")
+                    out = dict(w=w0, success=False, iterations=0,
+                               status="Not_Solved (a smaller perturbation set failed)",
+                               constraint_violation=call(nlp.max_violation, w0),
+                               n_variables=int(nlp.w.shape[0]),
+                               n_constraints=int(nlp.g.shape[0]))
+                    break
+                opts = run.options
+                if relayouts:    # from the solution before, its release moved: a warm start
+                    run.options = {**opts, **RELAYOUT_OPTIONS}
+                try:
+                    out = run.solve(nlp, w0, ("robust" if attempt == 0 else
+                                              "robust, finer knots")
+                                    + (", a release moved" if relayouts else ""),
+                                    share=(FIRST_SOLVE_SHARE if attempt == 0 and relayouts == 0
+                                           else 1.0))
+                finally:
+                    run.options = opts
             if not out["success"]:
                 if ok_solve is not None:   # a moved release failed: the solve before stays
                     nlp, out = ok_solve
                     notes.append("moving a release to the next knot segment failed; the solve "
                                  "before is kept")
+                break
+            if ok_solve is not None and nlp.objective_value(out["w"]) > \
+                    ok_solve[0].objective_value(ok_solve[1]["w"]):
+                # the moved release converged to a lower local optimum (measured, half set:
+                # worst case 6.234 m against 6.249 m): the solve before, as valid a profile
+                # (only its release was held in its segment), stays
+                notes.append("moving a release to the next knot segment converged to a lower "
+                             "optimum; the solve before is kept")
+                nlp, out = ok_solve
                 break
             ok_solve = (nlp, out)
             new = _relayout(nlp, out["w"])
@@ -851,7 +930,8 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
                  nlp_worst_height_m=nlp_heights["worst_height_m"],
                  knots=dict(n_knots=nlp.n_p + 1, spacing_s=nlp.split(w)[0],
                             release_segments=[lay.j for lay in nlp.layouts]),
-                 verified=bool(verified), history=history, continuation=continuation,
+                 verified=bool(verified), history=history, direct=direct,
+                 continuation=continuation,
                  plain=dict(peak_height_m=plain.peak_height_m,
                             resimulated_peak_height_m=plain.resimulated_peak_height_m,
                             valid=bool(plain.valid), release_time_s=T0, scenarios=plain_rob,
@@ -896,6 +976,33 @@ def scaled_robust(robust: Robust, fraction: float) -> Robust:
                                time_shift=robust.time_shift * fraction,
                                stiffness_scale=robust.stiffness_scale * fraction,
                                speed_shift=robust.speed_shift * fraction)
+
+
+def _direct(run, problem, scs, prof, h, guesses):
+    """The full scenario set solved straight from the plain optimum's scenario re-simulations
+    (``guesses``), within ``DIRECT_SHARE`` of the time left and ``DIRECT_ITER`` iterations.
+    Returns ((nlp, solve output) if it converged, else None; the record of the attempt for
+    solution.json). Measured (half set, 9 scenarios, mesh 10): 76 iterations, against 5 solves
+    of 231 iterations with the continuation, and a worst case as high or higher."""
+    nlp, w0 = _build(run, problem, scs, prof, h, guesses)
+    log.info(f"robust NLP: {len(scs)} scenarios, {nlp.n_p} knot intervals of {h * 1000:.1f} "
+             f"ms, {nlp.w.shape[0]} variables, {nlp.g.shape[0]} constraints; straight from "
+             "the plain optimum")
+    cap, max_iter = run.cap, run.max_iter
+    run.max_iter = min(max_iter, DIRECT_ITER)
+    try:
+        out = run.solve(nlp, w0, "robust, straight from the plain optimum", share=DIRECT_SHARE)
+    finally:
+        run.max_iter = max_iter
+    if not run.expired():
+        run.cap = cap    # a cap of this attempt alone is no cap of the run
+    record = dict(status=out["status"], iterations=out["iterations"],
+                  converged=bool(out["success"]))
+    if out["success"]:
+        return (nlp, out), record
+    log.info("the full set straight from the plain optimum did not converge (%s): the "
+             "continuation in the size of the perturbations", out["status"])
+    return None, record
 
 
 def _continuation(run, problem, robust, names, scs, prof, h, guesses):
