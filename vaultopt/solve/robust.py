@@ -31,8 +31,10 @@ segment is moved and the problem solved again (``_relayout``). The nominal vault
 inside its last segment too, so its last knot lies after its release.
 
 **Warm start** from the plain optimum (solve.optimise) on this grid and its scenario
-re-simulations; **verification** per scenario as for the plain optimum: the perturbed profile,
-pole and take-off re-simulated by the forward integrator, releasing at the scenario's T_k,
+re-simulations: the full set straight from there (``_direct``), and only when that fails a
+continuation in the size of the perturbations (``_continuation``); **verification** per
+scenario as for the plain optimum: the perturbed profile, pole and take-off re-simulated by the
+forward integrator, releasing at the scenario's T_k,
 reproduces its height within ``verify_tolerance`` and keeps every limit at every instant
 (limits_check). Otherwise the knot grid is halved (h / 2: the same profile, twice the knots)
 and the problem solved again from the solution.
@@ -706,7 +708,11 @@ def _guess(tr: Transcription, lay: _Layout, sc: Scenario, h: float, cols, prof, 
 
 
 def _relayout(nlp: RobustNLP, w) -> list | None:
-    """New layouts when a release ends on the edge of its knot segment (None: none does)."""
+    """New layouts when a release ends on the edge of its knot segment (None: none does): its
+    last interval on its upper bound (the segment's end, ``robust_window``) or on its lower
+    bound ``H_MIN`` (the knot). A release inside its segment stays, however close to the knot
+    (measured, half set: the shift +10 ms release 1.25 ms after its knot, within EPS, was moved
+    a segment earlier, and that solve, 33 iterations, ended at a lower optimum)."""
     h, _, _, ws = nlp.split(w)
     new, moved = [], False
     for sc, tr, lay, wk in zip(nlp.scs, nlp.trs, nlp.layouts, ws):
@@ -714,7 +720,7 @@ def _relayout(nlp: RobustNLP, w) -> list | None:
         j = lay.j
         if H[-1] >= h - EDGE:
             j += 1
-        elif H[-1] <= EPS + EDGE and j > lay.i0:
+        elif H[-1] <= H_MIN + EDGE and j > lay.i0:
             j -= 1
         moved |= j != lay.j
         new.append(_Layout(lay.i0, j))
@@ -836,9 +842,9 @@ def optimise_robust(problem: Problem, robust: Robust | None = None, init=None, p
                 break
             if ok_solve is not None and nlp.objective_value(out["w"]) > \
                     ok_solve[0].objective_value(ok_solve[1]["w"]):
-                # the moved release converged to a lower local optimum (measured, half set:
-                # worst case 6.234 m against 6.249 m): the solve before, as valid a profile
-                # (only its release was held in its segment), stays
+                # the moved release converged to a lower local optimum (measured on the half
+                # set while a release within EPS of its knot still moved: worst case 6.230 m
+                # in the NLP against 6.249 m): the solve before, as valid a profile, stays
                 notes.append("moving a release to the next knot segment converged to a lower "
                              "optimum; the solve before is kept")
                 nlp, out = ok_solve
