@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 import vaultopt.cli as cli
-from vaultopt._interrupt import Interrupted, handle_signals
+from vaultopt._interrupt import AT_START, Interrupted, handle_signals
 from vaultopt.cli import main
 from vaultopt.cli import simulate as cli_simulate
 from vaultopt.results import store
@@ -119,6 +119,12 @@ def test_signal_while_python_imports(work):
     rc, elapsed, err = interrupt(["simulate", "slow.toml", "--out", "sim", "--force"],
                                  signal.SIGINT, 0.0, work, ready=False)
     assert rc in (130, -signal.SIGINT) or (rc == 1 and "ImportError" in err), (rc, err)
+    if rc != 1:
+        # one line, not the traceback of whatever was being imported (vaultopt's own line, or
+        # the command's if the signal came after the imports)
+        assert "Traceback" not in err, err
+        assert err.strip().splitlines()[-1] in (AT_START, "vaultopt simulate: interrupted "
+                                                "(SIGINT); nothing written"), err
     assert elapsed < EXIT_WITHIN_S
     assert snapshot(out) == before
     assert [p.name for p in work.iterdir() if p.name.startswith(".")] == []

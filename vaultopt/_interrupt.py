@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import contextlib
 import signal
+import sys
 import threading
+from pathlib import Path
 
 _requested: list[int] = []
 
@@ -80,7 +82,34 @@ def interruptible_imports():
     signal.signal(signal.SIGINT, record)
     try:
         yield
+    except KeyboardInterrupt:
+        _one_line_at_start()
+        raise
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     if got:
+        _one_line_at_start()
         raise KeyboardInterrupt
+
+
+#: what the vaultopt command prints when a signal ends it before a command runs
+AT_START = "vaultopt: interrupted (SIGINT) while starting; nothing written"
+
+
+def _one_line_at_start():
+    """In the ``vaultopt`` command (not a user's own script or session), a SIGINT during the
+    package's imports ends with one line, as one later does, instead of Python's traceback of
+    whatever was being imported: ``sys.excepthook`` prints :data:`AT_START` for the
+    KeyboardInterrupt (Python still ends the process by SIGINT: shell status 130)."""
+    argv0 = Path(sys.argv[0]) if sys.argv and sys.argv[0] else None
+    if argv0 is None or not (argv0.name == "vaultopt" or (argv0.name == "__main__.py"
+                                                          and argv0.parent.name == "vaultopt")):
+        return
+    previous = sys.excepthook
+
+    def hook(tp, value, tb):
+        if issubclass(tp, KeyboardInterrupt):
+            sys.stderr.write(AT_START + "\n")
+        else:
+            previous(tp, value, tb)
+    sys.excepthook = hook
