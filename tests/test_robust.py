@@ -9,11 +9,13 @@ solution.json block and the CLI flag; the validation errors.
 from __future__ import annotations
 
 import json
+from collections import defaultdict
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
 
 import vaultopt
 from vaultopt.cli import main
@@ -21,8 +23,8 @@ from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem import ProblemError, load_problem, problem_from_dict
 from vaultopt.problem.types import Robust
 from vaultopt.reporting.compare import compare_markdown, compare_text, comparison_table
-from vaultopt.reporting.report import robustness_cases
-from vaultopt.reporting.runs import load_runs
+from vaultopt.reporting.report import report_html, robustness_cases
+from vaultopt.reporting.runs import load_run, load_runs
 from vaultopt.solve import robust as rb
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.optimise import Run, optimise
@@ -319,3 +321,24 @@ def test_no_power_split_variable_is_free():
                 assert np.all(np.abs(grad[off:off + n]) > 0), (scheme, v["name"])
             off += n
         assert off == tr.w.shape[0]
+
+
+def test_report_headline_says_whether_the_profile_is_robust():
+    """The report's verdict is the vault as planned; for a robust result the headline also says
+    whether every scenario is valid, so that the closest profile of a failed robust solve
+    (whose planned vault is valid) is not read as a robust technique."""
+    seen = set()
+    for name in ("reijne2016-robust", "reijne2016-robust-half", "reijne2016"):
+        run = load_run(ROOT / "results" / name)
+        html = report_html(run, [], None, [], defaultdict(Figure))
+        rb_ = run.summary.get("robust")
+        if rb_ is None:
+            assert "robust:" not in html and "NOT robust" not in html
+            continue
+        n, ok = rb_["n_scenarios"], rb_["n_scenarios"] - len(rb_["invalid"])
+        if rb_["all_valid"]:
+            assert f"robust: all {n} scenarios valid" in html
+        else:
+            assert f"NOT robust: {ok} of {n} scenarios valid" in html
+        seen.add(rb_["all_valid"])
+    assert seen == {True, False}       # the shipped results have one of each

@@ -602,6 +602,15 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         st = run.summary.get("status", "")
         solver = (f"<br><span class='small'>optimiser: {'converged' if conv else 'NOT converged'}"
                   f"{' — ' + e(str(st)) if st else ''}</span>")
+        rb = run.summary.get("robust")
+        if rb:    # the verdict above is the nominal vault's: say whether the profile is robust
+            n_ok = rb["n_scenarios"] - len(rb["invalid"])
+            cls = "ok" if rb["all_valid"] else "bad"
+            solver += (f"<br><span class='small'><span class='{cls}'>"
+                       + (f"robust: all {rb['n_scenarios']} scenarios valid" if rb["all_valid"]
+                          else f"NOT robust: {n_ok} of {rb['n_scenarios']} scenarios valid "
+                               "(the closest profile found)")
+                       + "</span> — the verdict above is the vault as planned</span>")
     hv = _fmt(h, ".2f")
     parts.append("<div class='headline'>"
                  f"<div>Predicted height<br><span class='big'>{hv} m</span><br>"
@@ -712,9 +721,9 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                      "<th>result</th><th>plain</th><th>result</th></tr>")
         for c, hr, wr, hp, wp in robust_rows(rb):
             parts.append(f"<tr><td>{e(c)}</td><td>{_with_unit(_fmt(hr, '.2f'), 'm')}</td>"
-                         f"<td class='{'ok' if wr == 'valid' else 'bad'}'>{e(wr)}</td>"
+                         f"<td class='lim {'ok' if wr == 'valid' else 'bad'}'>{e(wr)}</td>"
                          f"<td>{_with_unit(_fmt(hp, '.2f'), 'm')}</td>"
-                         f"<td class='{'ok' if wp == 'valid' else 'bad'}'>{e(wp)}</td></tr>")
+                         f"<td class='lim {'ok' if wp == 'valid' else 'bad'}'>{e(wp)}</td></tr>")
         parts.append("</table>")
         if rb.get("message"):
             parts.append(f"<p class='small'>{e(rb['message'])}</p>")
