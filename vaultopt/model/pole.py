@@ -295,6 +295,17 @@ def jacobi_amplitude(u, k):
     return phi, math.pi / (2.0 * a)
 
 
+def internal_forces(Rn, Rt, psi, amp, k, lam, B) -> dict:
+    """The internal forces along the elastica (numpy, broadcasting): N (axial, compression
+    positive), V (shear), m (bending moment, N m, counter-clockwise positive on the part nearer
+    the pin) from the box force (Rn, Rt) (N), the tangent angle psi from the chord (rad), the
+    Jacobi amplitude amp, the modulus k, lam = p / L (1/m) and the stiffness B (N m^2). The box
+    force acts on the pin end; the internal force on the part [0, s] from the outer part is
+    -(Rn, Rt), so the compression along the tangent is (Rn, Rt).t; m = B dpsi/ds."""
+    return dict(N=Rn * np.cos(psi) + Rt * np.sin(psi), V=-Rn * np.sin(psi) + Rt * np.cos(psi),
+                m=-2.0 * k * lam * B * np.cos(amp))
+
+
 @dataclass
 class PoleSolution:
     """A solved pole state. Forces in N, moments in N m, energy in J, angles in rad."""
@@ -523,8 +534,7 @@ class PoleSolver:
         psi = -2.0 * np.arcsin(np.clip(k * np.sin(amp), -1.0, 1.0)) + alpha
         Rn = np.array([x.normal_force for x in sols], float)[:, None]
         Rt = np.array([x.tangential_force for x in sols], float)[:, None]
-        return dict(N=Rn * np.cos(psi) + Rt * np.sin(psi), V=-Rn * np.sin(psi) + Rt * np.cos(psi),
-                    m=-2.0 * k * lam * B * np.cos(amp))
+        return internal_forces(Rn, Rt, psi, amp, k, lam, B)
 
     def profile(self, sol: PoleSolution, n: int = 201) -> dict:
         """Deformed shape and internal forces along the arc length (numerical, numpy).
@@ -558,10 +568,5 @@ class PoleSolver:
             xi = xi + sol.spring_length
         theta = -2.0 * np.arcsin(np.clip(k * np.sin(amp), -1.0, 1.0))
         psi = theta + alpha
-        Rn, Rt = sol.normal_force, sol.tangential_force
-        # the box force (Rn, Rt) acts on the pin end; internal force on the part [0, s] from
-        # the outer part is -(Rn, Rt); compression along the tangent is (Rn, Rt).t
-        N = Rn * np.cos(psi) + Rt * np.sin(psi)
-        V = -Rn * np.sin(psi) + Rt * np.cos(psi)
-        m = -2.0 * k * lam * B * np.cos(amp)
-        return dict(s=s, xi=xi, eta=eta, psi=psi, N=N, V=V, m=m)
+        forces = internal_forces(sol.normal_force, sol.tangential_force, psi, amp, k, lam, B)
+        return dict(s=s, xi=xi, eta=eta, psi=psi, **forces)
