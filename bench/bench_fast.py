@@ -2,7 +2,7 @@
 its derivative functions cached on disk, beside the NLP built anew every time (today's code).
 
     python bench/bench_fast.py [--repeats 5] [--baseline-tree DIR] [--no-cli] [--no-point]
-                               [--cache DIR] [--json bench/fast_results.json]
+                               [--cache DIR] [--baseline-cache DIR] [--json bench/fast_results.json]
 
 In one run, one after the other:
 
@@ -23,8 +23,8 @@ In one run, one after the other:
 2. One re-optimised sweep point, warm (``solve_point`` of B = 2600 N m^2 from the B = 2522
    optimum, as bench_sweep.py): with the NLP reused (``--repeats`` times after a first call
    that builds it), and with the NLP built anew for every point (``STRUCTURES.clear()`` before
-   each call: today's behaviour), and with the NLP reused but the Ipopt options of a cold start
-   (``optimise.WARM_IPOPT`` off), interleaved.
+   each call: today's behaviour), and with the NLP reused but MUMPS's automatic
+   ordering (``optimise.IPOPT_ORDERING`` off), interleaved.
 
 Targets (issue 11): one warm point <= 0.5 s; the CLI with the cache warm <= 1.0 s wall. The
 11 x 8 grid: ``python bench/bench_sweep.py`` (its point 4).
@@ -121,6 +121,9 @@ def main(argv=None):
     ap.add_argument("--no-point", action="store_true")
     ap.add_argument("--cache", help="the VAULTOPT_CACHE to use and keep (default: a temporary "
                     "one; its compiled NLP takes ~1-2 min to fill)")
+    ap.add_argument("--baseline-cache", help="the VAULTOPT_CACHE of the baseline tree (default: a "
+                    "temporary one); give a warm one for a baseline that has the NLP cache, or its "
+                    "runs compile in the background while the others are measured")
     ap.add_argument("--json", default=str(C.BENCH / "fast_results.json"))
     a = ap.parse_args(argv)
     log = lambda *x: print(*x, flush=True)
@@ -134,7 +137,7 @@ def main(argv=None):
         if not a.no_cli:
             cases = []
             if a.baseline_tree:
-                cases.append(("baseline tree", {"VAULTOPT_CACHE": f"{tmp}/base-cache"},
+                cases.append(("baseline tree", {"VAULTOPT_CACHE": a.baseline_cache or f"{tmp}/base-cache"},
                               a.baseline_tree))
             cases += [("this tree, compiled NLP cache warm", cache, None),
                       ("this tree, NLP cache off", {**cache, "VAULTOPT_NLP_CACHE": "0"}, None)]
@@ -190,17 +193,17 @@ def main(argv=None):
             point = set_keys(problem, {"pole.stiffness": 2600.0})
             starts = [("pole.stiffness=2522", init)]
             first = sw.solve_point(point, "reoptimised", starts)
-            warm_opts = dict(solve_optimise.WARM_IPOPT)
-            solve_optimise.WARM_IPOPT.clear()        # the Ipopt options of a cold start
+            warm_opts = dict(solve_optimise.IPOPT_ORDERING)
+            solve_optimise.IPOPT_ORDERING.clear()        # MUMPS's automatic ordering
             sw.solve_point(point, "reoptimised", starts)   # (its solver created once)
-            solve_optimise.WARM_IPOPT.update(warm_opts)
+            solve_optimise.IPOPT_ORDERING.update(warm_opts)
             reused, rebuilt, cold_opts = [], [], []
             for i in range(a.repeats):
-                solve_optimise.WARM_IPOPT.clear()
+                solve_optimise.IPOPT_ORDERING.clear()
                 c0 = time.process_time()
                 pr = sw.solve_point(point, "reoptimised", starts)
                 cpu = time.process_time() - c0
-                solve_optimise.WARM_IPOPT.update(warm_opts)
+                solve_optimise.IPOPT_ORDERING.update(warm_opts)
                 cold_opts.append((pr.wall_s, 0.0, pr.result.stats["iterations"],
                                   pr.result.stats["solves"][0]["nlp"], cpu,
                                   pr.result.peak_height_m))
@@ -223,7 +226,7 @@ def main(argv=None):
             out["point"] = dict(first_s=first.wall_s, reused=reused, rebuilt=rebuilt,
                                 cold_options=cold_opts, warm_options=warm_opts)
             for name, rows in (("NLP reused", reused), ("NLP built per point", rebuilt),
-                               ("NLP reused, Ipopt options of a cold start", cold_opts)):
+                               ("NLP reused, MUMPS's automatic ordering", cold_opts)):
                 log(f"2. one re-optimised point, warm, {name}: median {med([r[0] for r in rows]):.3f} s"
                     f" (runs {', '.join(f'{r[0]:.2f}' for r in rows)}), of which NLP "
                     f"{med([r[1] for r in rows]):.3f} s, {med([r[2] for r in rows]):.0f} "

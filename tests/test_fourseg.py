@@ -313,7 +313,7 @@ def test_mumps_pivtol_is_an_ipopt_option_of_every_solve():
     """[optimisation] mumps_pivtol: Ipopt's default 1e-6 adds no option (the reference NLP's
     solver unchanged); another value goes to every solve of the run, warm runs keep it beside
     their own options; out of (0, 1) is refused, naming the key."""
-    from vaultopt.solve.optimise import WARM_IPOPT, _Run
+    from vaultopt.solve.optimise import IPOPT_ORDERING, _Run
     p = load_problem(FOUR)
     assert p.optimisation.mumps_pivtol == 1e-3
     assert _Run(p, None, None, None).options == {"mumps_pivtol": 1e-3}
@@ -321,7 +321,7 @@ def test_mumps_pivtol_is_an_ipopt_option_of_every_solve():
     d["optimisation"].pop("mumps_pivtol")
     base = problem_from_dict(d, str(FOUR))
     assert base.optimisation.mumps_pivtol == 1e-6 and _Run(base, None, None, None).options == {}
-    assert {**_Run(p, None, None, None).options, **WARM_IPOPT}["mumps_pivtol"] == 1e-3
+    assert {**_Run(p, None, None, None).options, **IPOPT_ORDERING}["mumps_pivtol"] == 1e-3
     d["optimisation"]["mumps_pivtol"] = 1.5
     with pytest.raises(ProblemError, match="mumps_pivtol"):
         problem_from_dict(d, str(FOUR))

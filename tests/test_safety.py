@@ -16,7 +16,7 @@ from vaultopt.cli import main
 from vaultopt.cli import optimise as cli_optimise
 from vaultopt.cli import simulate as cli_simulate
 from vaultopt.results.store import (ResultError, check_out_dir, csv_text, dumps_json,
-                                    write_result_dir)
+                                    read_csv, write_result_dir)
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = ROOT / "problems" / "reijne2016.toml"
@@ -192,6 +192,23 @@ def test_write_result_dir_applies_the_same_rule(tmp_path, monkeypatch):
     with pytest.raises(ValueError, match="kind"):
         write_result_dir("s", {"a.txt": "x"}, kind="notes")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f", "r"]
+
+
+def test_csv_cells_exact_empty_for_nan_and_booleans_as_digits(tmp_path):
+    """csv_text: floats as repr (exact round trip through read_csv), NaN and inf as empty
+    cells, integers as floats, booleans as 1 / 0, strings quoted where they hold a comma."""
+    x = np.random.default_rng(3).normal(size=50) * 10.0 ** np.arange(-25, 25)
+    cols = {"x_m": x, "f_N": [np.nan, np.inf, -np.inf, 2.0] + [1.0] * 46,
+            "ok": np.array([True, False] * 25), "n": np.arange(50),
+            "words": ["a,b", "c"] + ["d"] * 48}
+    text = csv_text(cols)
+    lines = text.splitlines()
+    assert lines[0] == "x_m,f_N,ok,n,words"
+    assert lines[1].split(",", 1)[1] == ",1,0.0,\"a,b\""
+    assert lines[2].split(",", 1)[1] == ",0,1.0,c" and lines[3].split(",")[1:3] == ["", "1"]
+    (tmp_path / "t.csv").write_text(text)
+    back = read_csv(tmp_path / "t.csv")
+    assert np.array_equal(back["x_m"], x)
 
 
 def test_no_negative_zero_in_csv_or_json():

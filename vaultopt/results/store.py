@@ -125,13 +125,23 @@ def csv_text(columns: dict, names=None) -> str:
     """CSV text of equal-length columns (header = names, SI units in each name); floats exact
     (``repr``), NaN and inf as empty cells, no negative zero, booleans as 1 / 0."""
     names = list(columns.keys()) if names is None else list(names)
-    arrs = [np.asarray(columns[n]) for n in names]
+    cells = [_cells(np.asarray(columns[n])) for n in names]
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(names)
-    for row in zip(*arrs):
-        w.writerow([_fmt(v) for v in row])
+    w.writerows(zip(*cells))
     return buf.getvalue()
+
+
+def _cells(a: np.ndarray) -> list:
+    """One column's cells as text (``csv_text``): a numeric column at once, others per value."""
+    if a.dtype.kind in "fiu" and a.ndim == 1:
+        f = a.astype(float) + 0.0          # + 0.0 turns -0.0 into 0.0
+        cells = list(map(repr, f.tolist()))
+        for i in np.flatnonzero(~np.isfinite(f)):
+            cells[i] = ""
+        return cells
+    return [_fmt(v) for v in a.ravel()] if a.ndim else [_fmt(a)]
 
 
 def _fmt(v):

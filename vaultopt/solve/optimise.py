@@ -156,12 +156,14 @@ FEASIBLE_SLACK = 1e-6
 SHRINK = 0.7
 #: share of the time left that the first solve may take: the rest is kept for a verdict
 FIRST_SOLVE_SHARE = 0.5
-#: Ipopt options of a run started from a previous solution (``optimise(init=...)``: sweep
-#: points, ``--init``): MUMPS with the QAMD ordering, measured 20 % less CPU time on six warm
-#: sweep points (less fill per factorization, iterations about the same); a cold start keeps
-#: MUMPS's automatic ordering, with which the reference optimum was established
-#: (docs/benchmarks.md, "Fast repeated solves: the second round")
-WARM_IPOPT = {"mumps_pivot_order": 6}
+#: MUMPS ordering of every solve of ``optimise`` (cold, warm, feasibility phase, least work;
+#: not the robust NLP's, robust.IPOPT_OPTIONS):
+#: QAMD. Measured on the 25 problems of bench/robustness.py and the shipped ones against MUMPS's
+#: automatic choice: the same verdict for every problem, the solved ones in 16 % fewer
+#: iterations (the reference 68 -> 53, the same optimum to 1e-12 m; angle+0.05 a 3.7 cm higher
+#: optimum, mass_arms+15 0.07 mm lower), 20 % less CPU on six warm sweep points (less fill per
+#: factorization); docs/benchmarks.md, "The CLI, fourth round"
+IPOPT_ORDERING = {"mumps_pivot_order": 6}
 #: Ipopt statuses that mean a cap stopped the solve (not an answer about the problem)
 CAP_STATUSES = {"Maximum_Iterations_Exceeded": "iterations",
                 "Maximum_WallTime_Exceeded": "time", "Maximum_CpuTime_Exceeded": "time"}
@@ -196,7 +198,7 @@ class _Run:
         self.stderr = []
         # further Ipopt options of every solve: [optimisation] mumps_pivtol when not Ipopt's
         # default (1e-3 spares the four-segment NLP's inertia corrections: 202 -> 115
-        # iterations, docs/benchmarks.md), WARM_IPOPT for a run from a previous solution
+        # iterations, docs/benchmarks.md); optimise() adds IPOPT_ORDERING
         self.options = ({} if o.mumps_pivtol == OPTIMISATION_DEFAULTS["mumps_pivtol"]
                         else {"mumps_pivtol": float(o.mumps_pivtol)})
 
@@ -531,6 +533,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
     """
     o = problem.optimisation
     run = _Run(problem, progress, time_limit, max_iter)
+    run.options = {**run.options, **IPOPT_ORDERING}
     if init is None:
         sim0 = run.simulate()
         guess = (sim0.columns, problem.torques, float(sim0.release_time))
@@ -538,7 +541,6 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
                  f"peak {sim0.summary['peak_height_m']:.3f} m, release {guess[2]:.3f} s)")
     else:
         guess = tuple(init)
-        run.options = {**run.options, **WARM_IPOPT}
         log.info(f"initial guess: previous result (release {guess[2]:.3f} s)")
     guess = (guess[0], guess[1], float(np.clip(guess[2], o.T_min, o.T_max)))
     mesh = None
