@@ -8,6 +8,10 @@ Every test runs in a temporary cache (``VAULTOPT_CACHE``) and waits for the comp
 on 2 intervals: its C (~4 MB) compiles in ~5-15 s (gcc -O0; 14 s under load 2).
 """
 import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -25,6 +29,7 @@ def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("VAULTOPT_CACHE", str(tmp_path / "cache"))
     monkeypatch.setenv("VAULTOPT_NLP_CACHE", "1")
     monkeypatch.setenv("VAULTOPT_NLP_COMPILE", "background")
+    monkeypatch.setattr(nlp_cache, "STAGES", ("-O0",))    # -O1 of even mesh 2 takes ~1 min
     work = tmp_path / "work"
     work.mkdir()
     monkeypatch.chdir(work)
@@ -178,3 +183,58 @@ def test_cache_off(cache, monkeypatch):
     monkeypatch.setenv("VAULTOPT_NLP_CACHE", "0")
     Transcription(_spec(tiny(optimisation={"mesh_intervals": 2}))).derivatives()
     assert not cache.exists() and not nlp_cache._BACKGROUND
+
+
+def _fake_cc(tmp_path, fail_level=""):
+    """A stand-in compiler: writes its optimisation level into the output file (the last
+    argument); exits 1 at ``fail_level``."""
+    cc = tmp_path / "fake-cc"
+    cc.write_text("#!/bin/sh\n"
+                  f'if [ "$1" = "{fail_level}" ]; then echo "cc1: out of memory" >&2; exit 1; fi\n'
+                  'for a in "$@"; do out="$a"; done\n'
+                  'echo "$1" > "$out"\n')
+    cc.chmod(0o755)
+    return str(cc)
+
+
+def test_stages_replace_the_library_and_a_failed_later_stage_keeps_the_earlier(
+        cache, tmp_path_factory):
+    """-O0 first, renamed into place, then -O1 over it; -O1 failing leaves the -O0 library and
+    no .failed note (the library works); -O0 failing is a failure (.failed, no library).
+    Nothing else is left: no C, no temporary file, no lock."""
+    cache.mkdir()
+    for fail, content, failed in (("", "-O1", False), ("-O1", "-O0", False),
+                                  ("-O0", None, True)):
+        c, lib, lock = cache / "nlp_x_1.c", cache / "nlp-x.so", cache / "nlp-compiling.lock"
+        c.write_text("int x;")
+        lock.write_text("1")
+        cc = _fake_cc(tmp_path_factory.mktemp("cc"), fail)
+        why = nlp_cache.compile_library(cc, str(c), str(lib), str(lock), stages=("-O0", "-O1"))
+        assert (why != "") == failed and lib.with_suffix(".failed").exists() == failed
+        assert (lib.read_text().strip() if lib.exists() else None) == content
+        assert sorted(p.name for p in cache.iterdir()) == (["nlp-x.failed"] if failed
+                                                           else ["nlp-x.so"])
+        if failed:
+            assert "out of memory" in why
+        nlp_cache.clear()
+        for p in cache.iterdir():
+            p.unlink()
+
+
+def test_a_stopped_compiler_leaves_nothing_behind(cache):
+    """The detached compiler stopped (SIGTERM) while it waits for its run's end: the C and the
+    lock removed, exit status 128 + 15, no library."""
+    cache.mkdir()
+    c, lib, lock = cache / "nlp_x_1.c", cache / "nlp-x.so", cache / "nlp-compiling.lock"
+    c.write_text("int x;")
+    lock.write_text("1")
+    proc = subprocess.Popen([sys.executable, "-m", "vaultopt.solve.nlp_cache", "gcc", str(c),
+                             str(lib), str(lock)], stdin=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    end = time.monotonic() + 30
+    while lock.read_text() != str(proc.pid) and time.monotonic() < end:
+        time.sleep(0.05)                   # the lock is the compiler's: it is waiting
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(30) == 128 + signal.SIGTERM
+    proc.stdin.close()
+    assert not list(cache.iterdir())

@@ -8,20 +8,21 @@ as one shared library per structure, C written by CasADi's ``CodeGenerator`` and
 gcc, which the next run loads with ``casadi.external`` in milliseconds (and evaluates 2-3x
 faster than CasADi's SX virtual machine; docs/benchmarks.md).
 
-Compiling is slow (the reference NLP, mesh 12: 27 MB of C, gcc -O0 ~80 s and ~3.2 GB of memory
-under load; mesh 2: 4 MB, ~6-14 s), so no run waits for it: a run that does not find its
-library builds the SX functions as before, writes their C into the cache directory (0.05 s)
-and starts a detached compiler process (``start_compile``: its own session, nice 10, no
-terminal, stdout/stderr on /dev/null), which waits for that run to end (its stdin, a pipe the
-run holds, closes; at most ``PARENT_WAIT_S``), so that it never slows the run, then compiles
-to a temporary name and renames the library into place, so that a later run finds it. One
-lock file per cache directory (``lock_path``, its process id inside; a stale one -- its
-process gone, or older than ``LOCK_STALE_S`` -- is replaced) keeps two runs from compiling at
-once (the same structure, or two, each needing ~3 GB); a run that finds it taken compiles
-nothing, a later one will. A failed compile leaves a ``.failed`` file with gcc's last words:
-runs of that structure say so in ``solver.log`` and do not try again for ``RETRY_S``. No
-compiler, an unwritable or corrupt cache: never an error, the run goes on with the SX
-functions and the reason is returned for ``solver.log``.
+Compiling is slow (the reference NLP, mesh 12: 27 MB of C, gcc -O0 ~70 s CPU and ~3.2 GB of
+memory, then -O1 ~340 s and 4.3 GB; mesh 2: 4 MB, -O0 ~6-14 s), so no run waits for it: a run
+that does not find its library builds the SX functions as before, writes their C into the cache
+directory (0.05 s) and starts a detached compiler process (``start_compile``: its own session,
+nice 10, no terminal, stdout/stderr on /dev/null), which waits for that run to end (its stdin,
+a pipe the run holds, closes; at most ``PARENT_WAIT_S``), so that it never slows the run, then
+compiles at each level of ``STAGES`` (-O0, then -O1) to a temporary name and renames the
+library into place, so that a later run finds the -O0 one within a minute or two and the faster
+-O1 one after that. One lock file per cache directory (``lock_path``, its process id inside; a
+stale one -- its process gone, or older than ``LOCK_STALE_S`` -- is replaced) keeps two runs
+from compiling at once (the same structure, or two, each needing ~3 GB); a run that finds it
+taken compiles nothing, a later one will. A failed compile leaves a ``.failed`` file with gcc's
+last words: runs of that structure say so in ``solver.log`` and do not try again for
+``RETRY_S``. No compiler, an unwritable or corrupt cache: never an error, the run goes on with
+the SX functions and the reason is returned for ``solver.log``.
 
 Where: the cache directory of ``solve/compiled.py`` (``$VAULTOPT_CACHE``, else
 ``$XDG_CACHE_HOME/vaultopt``, else ``~/.cache/vaultopt``), files ``nlp-<key>.so`` (26 MB at
@@ -46,6 +47,7 @@ import hashlib
 import os
 import select
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -64,9 +66,14 @@ NAMES = {"nlp": "nlp", "grad_f": "nlp_grad_f", "jac_g": "nlp_jac_g", "hess_lag":
 MAX_INTERVALS = 24
 #: libraries kept in the cache directory (least recently used removed first)
 KEEP = 4
-#: the compiler's flags: -O0 compiles the reference NLP in ~65 s; -O1 was measured 3.5x slower
-#: to compile a one-interval kernel for no faster Hessian (docs/benchmarks.md)
-CFLAGS = ["-O0", "-fPIC", "-shared"]
+#: the compiler's flags, besides the optimisation level of each stage (``STAGES``)
+CFLAGS = ["-fPIC", "-shared"]
+#: the optimisation levels compiled in turn, each library renamed over the one before: -O0 is
+#: there soon (the reference NLP: ~70 s CPU, 3.2 GB), -O1 evaluates the Jacobian 2.7x and the
+#: Hessian 2x faster (0.09 s of the reference's 53 Ipopt iterations) but takes ~340 s CPU and
+#: 4.3 GB (measured, docs/benchmarks.md "The CLI, fourth round"); a failed later stage keeps the
+#: library of the stage before
+STAGES = ("-O0", "-O1")
 #: a lock older than this is stale (its compiler killed without cleaning up), s
 LOCK_STALE_S = 3600.0
 #: a failed compile is tried again after this, s
@@ -198,7 +205,7 @@ def start_compile(structure_key: str, functions: dict) -> str:
             # stdin a pipe that this process holds open: the compiler starts when it closes,
             # i.e. when this run ends (or ``wait_background``), so it never slows the run
             proc = subprocess.Popen(
-                [sys.executable, "-m", "vaultopt.solve.nlp_cache", *args],
+                [sys.executable, "-m", "vaultopt.solve.nlp_cache", *args, *STAGES],
                 stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                 cwd=str(path.parent), env=env, start_new_session=True, close_fds=True)
         except Exception:
@@ -248,29 +255,39 @@ def _stale(lock: Path) -> bool:
     return False
 
 
-def compile_library(cc: str, c_file: str, target: str, lock: str) -> str:
-    """Compile ``c_file`` to ``target`` (through a temporary name in its directory, renamed
-    into place), remove the C and the lock, prune the cache; "" or the reason of a failure
-    (also written to ``<target>.failed``)."""
+def compile_library(cc: str, c_file: str, target: str, lock: str, stages=None) -> str:
+    """Compile ``c_file`` to ``target`` at each optimisation level of ``stages`` in turn (each
+    through a temporary name in its directory, renamed into place: a run that starts meanwhile
+    loads the stage before), remove the C and the lock, prune the cache; "" or the reason why
+    the first stage failed (also written to ``<target>.failed``; a later stage that fails
+    leaves the library of the one before)."""
     target_p, c_p = Path(target), Path(c_file)
+    stages = STAGES if stages is None else stages
     if lock:
         Path(lock).write_text(str(os.getpid()))      # the compiler's own id from now on
-    fd, tmp = tempfile.mkstemp(dir=target_p.parent, prefix=PREFIX, suffix=".so.tmp")
-    os.close(fd)
     why = ""
+    tmp = None
     try:
-        r = subprocess.run([cc, *CFLAGS, str(c_p), "-o", tmp], stdin=subprocess.DEVNULL,
-                           capture_output=True, text=True, timeout=COMPILE_TIMEOUT_S,
-                           cwd=str(target_p.parent))
-        if r.returncode != 0:
-            why = (r.stderr.strip().splitlines() or [f"exit status {r.returncode}"])[-1][:300]
-        else:
+        for k, level in enumerate(stages):
+            fd, tmp = tempfile.mkstemp(dir=target_p.parent, prefix=PREFIX, suffix=".so.tmp")
+            os.close(fd)
+            try:
+                r = subprocess.run([cc, level, *CFLAGS, str(c_p), "-o", tmp],
+                                   stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                                   timeout=COMPILE_TIMEOUT_S, cwd=str(target_p.parent))
+                failed = "" if r.returncode == 0 else (
+                    r.stderr.strip().splitlines() or [f"exit status {r.returncode}"])[-1][:300]
+            except Exception as e:
+                failed = _words(e)
+            if failed:
+                why = failed if k == 0 else ""
+                break
             os.replace(tmp, target_p)
-    except Exception as e:
-        why = _words(e)
+            tmp = None
     finally:
         for p in (tmp, c_p):
-            _remove(Path(p))
+            if p is not None:
+                _remove(Path(p))
         if why:
             try:
                 _side(target_p, ".failed").write_text(why + "\n")
@@ -315,7 +332,8 @@ def _prune(folder: Path) -> None:
     for pat in (C_PREFIX + "*.c", PREFIX + "*.so.tmp", PREFIX + "*.failed"):
         for p in folder.glob(pat):
             try:
-                old = now - p.stat().st_mtime > (RETRY_S if pat == "*.failed" else LOCK_STALE_S)
+                old = now - p.stat().st_mtime > (RETRY_S if pat.endswith(".failed")
+                                                 else LOCK_STALE_S)
             except OSError:
                 continue
             if old:
@@ -350,6 +368,15 @@ if __name__ == "__main__":    # the detached compiler process of start_compile
         os.nice(10)
     except OSError:
         pass
+    # stopped (SIGTERM, SIGHUP): gcc stopped, the C, the temporary library and the lock removed
+    # (compile_library's finally), the library of a finished stage kept
+    for _sig in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(_sig, lambda signum, _frame: sys.exit(128 + signum))
     Path(sys.argv[4]).write_text(str(os.getpid()))   # the lock is this process's from now on
-    _wait_for_parent(PARENT_WAIT_S)
-    compile_library(*sys.argv[1:5])
+    try:
+        _wait_for_parent(PARENT_WAIT_S)
+    except SystemExit:
+        for _p in (sys.argv[2], sys.argv[4]):    # the C and the lock
+            _remove(Path(_p))
+        raise
+    compile_library(*sys.argv[1:5], stages=tuple(sys.argv[5:]) or None)
