@@ -238,3 +238,20 @@ def test_a_stopped_compiler_leaves_nothing_behind(cache):
     assert proc.wait(30) == 128 + signal.SIGTERM
     proc.stdin.close()
     assert not list(cache.iterdir())
+
+
+def test_a_compile_in_the_run_is_not_counted_in_its_time_limit(cache, monkeypatch,
+                                                               tmp_path_factory):
+    """VAULTOPT_NLP_COMPILE=wait compiles in the run (here a stand-in compiler that takes 6 s
+    and fails): the run's time limit of 6 s is not spent by it (without the exclusion its first
+    solve, given half the limit, stops at its first iteration); the run converges."""
+    from vaultopt.solve.optimise import optimise
+    cc = tmp_path_factory.mktemp("cc") / "slow-cc"
+    cc.write_text("#!/bin/sh\nsleep 6\nexit 1\n")
+    cc.chmod(0o755)
+    monkeypatch.setenv("CC", str(cc))
+    monkeypatch.setenv("VAULTOPT_NLP_COMPILE", "wait")
+    r = optimise(tiny(), time_limit=6.0)
+    assert r.stats["solves"][0]["build_time_s"] > 6.0
+    assert r.converged and r.stats["cap"] is None, r.message
+    nlp_cache.clear()

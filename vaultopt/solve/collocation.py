@@ -406,6 +406,7 @@ class Transcription:
             self.P[name] = self.p_sym[off:off + n] if n > 1 else self.p_sym[off]
             off += n
         self._derivs = {}      # derivative functions (``derivatives``), once built or loaded
+        self.compile_s = 0.0   # s spent compiling the NLP in this run (VAULTOPT_NLP_COMPILE=wait)
         self._solvers = {}     # nlpsol objects by Ipopt options (``solve``)
         # one solve at a time on the shared solver and callback (a Dask worker may run its tasks
         # in several threads)
@@ -1118,8 +1119,13 @@ class Transcription:
                            "NLP; the NLP was built instead")
                 fns = self._generate()
                 if self._to_disk():
+                    t0 = _time.perf_counter()
                     why = "; ".join(x for x in (why, nlp_cache.start_compile(self.key, fns))
                                     if x)
+                    if nlp_cache.compile_mode() == "wait":
+                        # compiled in this run: not counted in the solve's time limit (_solve)
+                        self.compile_s = _time.perf_counter() - t0
+            self.cache_note = why
             self.cache_note = why
             d.update(fns)
         return d["nlp"], {k: d[k] for k in ("grad_f", "jac_g", "hess_lag")}
@@ -1193,8 +1199,13 @@ class Transcription:
             return self._solve(skey, ipopt, w0, progress, deadline, t0)
 
     def _solve(self, skey, ipopt, w0, progress, deadline, t0):
+        compile_s = 0.0
         if skey not in self._solvers:
+            self.compile_s = 0.0
             nlp, extra = self.derivatives()
+            compile_s = self.compile_s
+            if deadline is not None:
+                deadline += compile_s     # VAULTOPT_NLP_COMPILE=wait: not in the time limit
             interrupt.check()
             cb = _Callback(self)
             opts = {"print_time": False, **extra, "ipopt": ipopt, "iteration_callback": cb,
@@ -1224,7 +1235,8 @@ class Transcription:
         viol = self.max_violation(w)
         return dict(w=w, f=float(sol["f"]), success=bool(st["success"]),
                     status=status, iterations=int(st["iter_count"]),
-                    t_build_s=t_build, t_solve_s=t_solve, constraint_violation=viol,
+                    t_build_s=t_build, t_solve_s=t_solve, compile_s=compile_s,
+                    constraint_violation=viol,
                     n_variables=int(self.w.shape[0]), n_constraints=int(self.g.shape[0]),
                     nlp=self.nlp_source, cache_note=getattr(self, "cache_note", ""))
 

@@ -235,6 +235,7 @@ class _Run:
         with self.quiet():
             out = _call(tr.solve, w0, progress=self.progress, max_iter=self.max_iter,
                         tol=self.tol, deadline=deadline, options=self.options)
+        self.end += out.get("compile_s", 0.0)   # VAULTOPT_NLP_COMPILE=wait: not in the limit
         cap = CAP_STATUSES.get(out["status"])
         if cap and not out["success"] and self.cap != "time":
             self.cap = cap     # the time limit, once hit, is what stopped the run
