@@ -118,3 +118,22 @@ def test_optimise_path_does_not_load_matplotlib():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["False", "True"]
+
+
+def test_a_run_that_draws_nothing_loads_neither_scipy_nor_numpy_ma(tmp_path):
+    """``vaultopt simulate`` (the optimise path's simulation, bar clearance, pole envelope and
+    result files) imports neither scipy (result.json still records its version) nor numpy.ma
+    (``np.unique`` imports it: 10 ms of every run)."""
+    import json
+    import subprocess
+    import sys
+    out = tmp_path / "sim"
+    code = ("import sys; from vaultopt.cli import main; "
+            f"sys.argv = ['vaultopt', 'simulate', {str(PKG.parent / 'problems' / 'reijne2016.toml')!r}, "
+            f"'--out', {str(out)!r}]\n"
+            "try:\n    main()\nexcept SystemExit:\n    pass\n"
+            "print([m for m in ('scipy', 'numpy.ma', 'matplotlib') if m in sys.modules])")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.splitlines()[-1] == "[]", r.stdout + r.stderr
+    import scipy
+    assert json.loads((out / "result.json").read_text())["versions"]["scipy"] == scipy.__version__

@@ -255,3 +255,43 @@ def test_a_compile_in_the_run_is_not_counted_in_its_time_limit(cache, monkeypatc
     assert r.stats["solves"][0]["build_time_s"] > 6.0
     assert r.converged and r.stats["cap"] is None, r.message
     nlp_cache.clear()
+
+
+def test_a_compiler_stopped_while_compiling_stops_its_children(cache, tmp_path_factory):
+    """SIGTERM while gcc runs: its whole process group is stopped (gcc's cc1 would otherwise
+    go on), and the C, the temporary file and the lock are removed."""
+    cache.mkdir()
+    d = tmp_path_factory.mktemp("cc")
+    pidfile = d / "child.pid"
+    cc = d / "busy-cc"
+    cc.write_text(f"#!/bin/sh\nsleep 120 &\necho $! > {pidfile}\nwait\n")
+    cc.chmod(0o755)
+    c, lib, lock = cache / "nlp_x_1.c", cache / "nlp-x.so", cache / "nlp-compiling.lock"
+    c.write_text("int x;")
+    lock.write_text("1")
+    proc = subprocess.Popen([sys.executable, "-m", "vaultopt.solve.nlp_cache", str(cc), str(c),
+                             str(lib), str(lock), "-O0"], stdin=subprocess.PIPE,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc.stdin.close()                     # its run has ended: it compiles at once
+    end = time.monotonic() + 30
+    while not (pidfile.exists() and pidfile.read_text().strip()) and time.monotonic() < end:
+        time.sleep(0.05)
+    child = int(pidfile.read_text())
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(30) == 128 + signal.SIGTERM
+    assert _gone(child), "the compiler's child still runs"     # the "cc1"
+    assert not list(cache.iterdir())
+
+
+def _gone(pid, wait_s=5.0):
+    """The process has ended (no such process, or a zombie not yet reaped by init)."""
+    end = time.monotonic() + wait_s
+    while time.monotonic() < end:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                if f.read().rsplit(")", 1)[1].split()[0] == "Z":
+                    return True
+        except FileNotFoundError:
+            return True
+        time.sleep(0.05)
+    return False

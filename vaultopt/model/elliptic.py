@@ -161,8 +161,10 @@ def fd_partials(phi, k, F, D, K, Dc):
 
 def _make_functions():
     phi, k = ca.SX.sym("phi"), ca.SX.sym("k")
-    F, E = ellip_fe(phi, k)
-    K, Ek = ellip_KE(k)
+    # ellip_fe and ellip_KE with the complete integrals built once (the same expressions)
+    K, Dc = ellip_KD(k)
+    F, D = ellip_fd(phi, k, (K, Dc))
+    E, Ek = F - k * k * D, K - k * k * Dc
     fe = ca.Function("ellip_fe", [phi, k], [F, E], ["phi", "k"], ["F", "E"])
     ke = ca.Function("ellip_KE", [k], [K, Ek], ["k"], ["K", "E"])
     return fe, ke

@@ -183,7 +183,7 @@ def bar_clearance(P, c, v, omega, names, bar_x=None, bar_zone=BAR_ZONE, samples=
             y = frozen_point(P[:, i], c, v, omega, 0.5 * (lo + hi), np.cos, np.sin)[1]
             best = np.full(len(xbs), np.inf)
             np.minimum.at(best, jb, y)
-            for j in np.unique(jb):
+            for j in sorted(set(jb.tolist())):    # (np.unique imports numpy.ma: 10 ms)
                 out[j][i] = float(best[j]) - GROUND_Y
         return out
 

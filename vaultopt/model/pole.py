@@ -226,8 +226,12 @@ def _build_functions():
     z = ca.SX.sym("z", 3)
     l, M, B, L, iEA, iK, l0 = (ca.SX.sym(n) for n in POLE_PAR)
     par = ca.vertcat(l, M, B, L, iEA, iK, l0)
-    r = residuals(z, l, M, B, L, iEA, None, iK, l0)
-    out = pole_outputs(z, l, M, B, L, iEA, None, iK, l0)
+    # the elliptic integrals and the elastica's terms built once for the three functions (each
+    # build of the Carlson expressions costs ~10 ms of every run's imports)
+    w = elliptic_values(z)
+    t = elastica_terms(z, B, L, w)
+    r = residuals(z, l, M, B, L, iEA, t, iK, l0)
+    out = pole_outputs(z, l, M, B, L, iEA, t, iK, l0)
     res_f = ca.Function("pole_residual", [z, par], [r], ["z", "par"], ["r"])
     out_f = ca.Function("pole_outputs", [z, par], [ca.vertcat(*[out[n] for n in OUTPUT_NAMES])])
     # fast_newton: the same Newton iteration, a leaner implementation (measured ~30 % faster
@@ -239,13 +243,13 @@ def _build_functions():
     zs = newton(z0, parm)
     solve = ca.Function("pole_solve", [z0, parm],
                         [zs, ca.norm_inf(res_f(zs, parm)), out_f(zs, parm)])
-    return res_f, out_f, solve
+    ell_f = ca.Function("elliptic_values", [z], [w], ["z"], ["w"])
+    return res_f, out_f, solve, ell_f
 
 
-RESIDUAL_F, OUTPUTS_F, SOLVE_F = _build_functions()
-_zs = ca.SX.sym("z", 3)
-#: z (3, n) -> w (4, n): the elliptic integrals of elliptic_values, numerically (use .map)
-ELLIPTIC_F = ca.Function("elliptic_values", [_zs], [elliptic_values(_zs)], ["z"], ["w"])
+#: z (3, n) -> w (4, n) of ELLIPTIC_F: the elliptic integrals of elliptic_values, numerically
+#: (use .map)
+RESIDUAL_F, OUTPUTS_F, SOLVE_F, ELLIPTIC_F = _build_functions()
 
 
 # ----------------------------------------------------------------------------- numerics

@@ -14,6 +14,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import functools
+import importlib.util
 import io
 import json
 import math
@@ -52,14 +53,27 @@ class ResultError(Exception):
 
 def versions() -> dict:
     import casadi
-    import scipy
     out = {"vaultopt": __version__, "casadi": casadi.__version__, "numpy": np.__version__,
-           "scipy": scipy.__version__, "python": platform.python_version()}
+           "scipy": _scipy_version(), "python": platform.python_version()}
     try:
         out["ipopt"] = _ipopt_version()
     except Exception:  # pragma: no cover - informational only
         out["ipopt"] = "unknown"
     return out
+
+
+def _scipy_version() -> str:
+    """SciPy's version without importing it when it is not loaded (10 ms of a CLI run that does
+    not use it): from its dist-info directory beside the package, else by importing it."""
+    if "scipy" in sys.modules:
+        return str(sys.modules["scipy"].__version__)
+    spec = importlib.util.find_spec("scipy")
+    if spec is not None and spec.origin:
+        found = list(Path(spec.origin).resolve().parents[1].glob("scipy-*.dist-info"))
+        if len(found) == 1:
+            return found[0].name[len("scipy-"):-len(".dist-info")]
+    import scipy
+    return str(scipy.__version__)
 
 
 @functools.lru_cache(maxsize=1)

@@ -272,11 +272,10 @@ def compile_library(cc: str, c_file: str, target: str, lock: str, stages=None) -
             fd, tmp = tempfile.mkstemp(dir=target_p.parent, prefix=PREFIX, suffix=".so.tmp")
             os.close(fd)
             try:
-                r = subprocess.run([cc, level, *CFLAGS, str(c_p), "-o", tmp],
-                                   stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                                   timeout=COMPILE_TIMEOUT_S, cwd=str(target_p.parent))
-                failed = "" if r.returncode == 0 else (
-                    r.stderr.strip().splitlines() or [f"exit status {r.returncode}"])[-1][:300]
+                code, err = _run_compiler([cc, level, *CFLAGS, str(c_p), "-o", tmp],
+                                          str(target_p.parent))
+                failed = "" if code == 0 else (
+                    err.strip().splitlines() or [f"exit status {code}"])[-1][:300]
             except Exception as e:
                 failed = _words(e)
             if failed:
@@ -299,6 +298,31 @@ def compile_library(cc: str, c_file: str, target: str, lock: str, stages=None) -
             _remove(Path(lock))
         _prune(target_p.parent)
     return why
+
+
+def _run_compiler(args: list, cwd: str) -> tuple:
+    """(exit status, stderr) of the compiler, in a process group of its own: stopped
+    (``COMPILE_TIMEOUT_S``, or this process stopped), the whole group is stopped -- gcc's cc1
+    and as too, which stopping gcc alone leaves running (measured: an orphaned cc1 went on for
+    minutes and left its assembly in /tmp)."""
+    proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, cwd=cwd, start_new_session=True)
+    try:
+        _, err = proc.communicate(timeout=COMPILE_TIMEOUT_S)
+    except BaseException:
+        # SIGTERM first: the gcc driver then removes its temporary files in /tmp
+        for sig, wait_s in ((signal.SIGTERM, 5.0), (signal.SIGKILL, None)):
+            try:
+                os.killpg(proc.pid, sig)
+            except OSError:
+                break
+            try:
+                proc.wait(wait_s)
+                break
+            except subprocess.TimeoutExpired:
+                continue
+        raise
+    return proc.returncode, err
 
 
 def wait_background(timeout: float | None = None) -> None:

@@ -52,8 +52,9 @@ DEFAULT_MOMENT_RATIOS = (-1.0, -0.5, 0.0, 0.5, 1.0)
 #: default normal forces of the bending-stiffness curves, in units of the Euler load
 DEFAULT_FORCE_RATIOS = (0.0, 0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
 #: default chord shortenings delta / L: dense near the straight pole, where Rn changes fastest
-DEFAULT_SHORTENING = np.unique(np.round(np.concatenate(
-    [np.geomspace(1e-4, 0.02, 24), np.linspace(0.02, 0.5, 49)]), 12))
+#: (sorted(set()) rather than np.unique, which imports numpy.ma: 10 ms of every CLI run)
+DEFAULT_SHORTENING = np.array(sorted(set(np.round(np.concatenate(
+    [np.geomspace(1e-4, 0.02, 24), np.linspace(0.02, 0.5, 49)]), 12).tolist())))
 #: default top rotations theta (rad) of the bending-stiffness curves
 DEFAULT_ROTATIONS = np.linspace(0.0, 3.0, 151)
 #: shortest chord (in L) followed by a bending-stiffness curve
