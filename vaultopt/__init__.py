@@ -45,9 +45,7 @@ with interruptible_imports():
     from vaultopt.solve import robust as solve_robust
     from vaultopt.solve import pole_choice
     from vaultopt.solve.optimise import OptimiseResult
-    from vaultopt.results.sweep_store import load_sweep
     from vaultopt.solve.simulate import SimResult
-    from vaultopt.solve.sweep import SweepTable
     from vaultopt.solve.workflows import simulate_problem
 
 
@@ -58,11 +56,14 @@ __all__ = ["__version__", "load_problem", "problem_from_dict", "simulate", "opti
            "sweep", "SweepTable", "load_sweep", "get_key", "set_keys"]
 
 
-#: API names whose modules draw (they import matplotlib, ~0.5 s): imported on first use
-#: (PEP 562 ``__getattr__``), so that ``import vaultopt`` and the commands that draw nothing
-#: (``optimise``, ``simulate``) do not load matplotlib. With ``cli.COMMANDS`` the one exception
-#: to "module-level imports only" (docs/architecture.md; tests/test_layers.py checks both).
+#: API names whose modules draw (they import matplotlib, ~0.5 s) or run sweeps (multiprocessing,
+#: concurrent.futures: 12 ms): imported on first use (PEP 562 ``__getattr__``), so that
+#: ``import vaultopt`` and the commands that draw nothing (``optimise``, ``simulate``) load
+#: neither. With ``cli.COMMANDS`` the one exception to "module-level imports only"
+#: (docs/architecture.md; tests/test_layers.py checks both).
 LAZY = {"sweep": ("vaultopt.reporting.sweep_report", "sweep"),
+        "SweepTable": ("vaultopt.solve.sweep", "SweepTable"),
+        "load_sweep": ("vaultopt.results.sweep_store", "load_sweep"),
         "reporting_compare": ("vaultopt.reporting.compare", None),
         "reporting_export": ("vaultopt.reporting.export", None)}
 

@@ -846,23 +846,24 @@ class Transcription:
                   np.repeat(self.mesh_t[:nm], k), "joint power split")
         self._con("power_split_between", PE - (Ppe.T - Pne.T), 0.0, 0.0, 1000.0, "W",
                   np.repeat(self._between["te"], k), "joint power split")
-        # per interval: h_i (w0 P(mesh i) + sum w_c P(col) + sum w_e P(between) [+ w1 P(mesh i+1)])
-        H = v["H"]
-        Wpos, Wneg = [], []
-        for sign, (pm, pc, pe) in ((1, (Ppm, v["Pp"], Ppe)), (-1, (Pnm, v["Pn"], Pne))):
-            total = 0
-            for i in range(N):
-                acc = w[0] * pm[i, :]
-                for j in range(d):
-                    acc = acc + w[1 + j] * pc[i * d + j, 1:]
-                for e in range(ne):
-                    acc = acc + w[1 + d + e] * pe[i * ne + e, :]
-                if not end_is_col:
-                    acc = acc + w[-1] * pm[i + 1, :]
-                total = total + H[i] * acc
-            (Wpos if sign > 0 else Wneg).append(total)
-        self.Wpos = ca.horzcat(self.Wpos[0, 0], Wpos[0])
-        self.Wneg = ca.horzcat(self.Wneg[0, 0], Wneg[0])
+        # per interval: h_i (w0 P(mesh i) + sum w_c P(col) + sum w_e P(between) [+ w1 P(mesh i+1)]),
+        # as H^T (Am Pmesh + Ac Pcol + Ae Pbetween) with the weights in sparse matrices (one
+        # product per block instead of ~170 MX operations: 20 ms of every transcription)
+        Am, Ac, Ae = np.zeros((N, nm)), np.zeros((N, N * d)), np.zeros((N, N * ne))
+        for i in range(N):
+            Am[i, i] = w[0]
+            if not end_is_col:
+                Am[i, i + 1] = w[-1]
+            Ac[i, i * d:(i + 1) * d] = w[1:1 + d]
+            Ae[i, i * ne:(i + 1) * ne] = w[1 + d:1 + d + ne]
+        Am, Ac, Ae = self._sp(Am), self._sp(Ac), self._sp(Ae)
+        Ht = v["H"].T
+
+        def work(pm, pc, pe):
+            return ca.mtimes(Ht, ca.mtimes(Am, pm) + ca.mtimes(Ac, pc[:, 1:]) + ca.mtimes(Ae, pe))
+
+        self.Wpos = ca.horzcat(self.Wpos[0, 0], work(Ppm, v["Pp"], Ppe))
+        self.Wneg = ca.horzcat(self.Wneg[0, 0], work(Pnm, v["Pn"], Pne))
 
     def _release(self, v, pts):
         """Release at T: the pole straight and near vertical, the body inverted, moving
