@@ -123,7 +123,7 @@ def _report(table, prob, out):
     c = table.counts()
     for t, n in c.items():
         print(f"{t}: {n['points']} points, {n['feasible']} valid vaults, "
-              f"{n['infeasible']} infeasible")
+              f"{n['infeasible']} without one (infeasible, or not proven: sweep.csv)")
     best = table.best()
     if best is None:
         print("no point gives a valid vault")

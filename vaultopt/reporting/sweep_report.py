@@ -303,7 +303,7 @@ def summary_md(table, base: Problem, files=()) -> str:
                             f"({same['peak_height_m'] - kb['peak_height_m']:+.3f} m)"
                             if same is not None else "") + ".")
     L.append("")
-    L.append("| technique | points | valid vault | infeasible | reasons |")
+    L.append("| technique | points | valid vault | no valid vault | reasons |")
     L.append("|---|---:|---:|---:|---|")
     for t in table.techniques:
         rows = table.of(t)
