@@ -162,6 +162,32 @@ def test_infeasible_points_are_rows_with_reasons(ref):
     assert t.best()["optimisation.max_iter"] == 500
 
 
+def test_least_work_diagnosis_only_when_asked(monkeypatch, ref):
+    """A point without a valid vault: optimise's least-work diagnosis (which explains a verdict,
+    at about the cost of the verdict itself) is off in sweeps unless asked for, and then runs on
+    the last start only; the flag reaches the workers (Task) and the CLI has --diagnose."""
+    from types import SimpleNamespace
+    calls = []
+
+    def fake_optimise(problem, init=None, diagnose=True):
+        calls.append(diagnose)
+        return SimpleNamespace(converged=False, status="Infeasible", stats=dict(
+            iterations=3, solved="infeasible", constraint_violation=1.0))
+
+    monkeypatch.setattr(sw, "optimise", fake_optimise)
+    starts = [("a neighbour", None), (sw.OWN_GUESS, None)]
+    sw.solve_point(ref, "reoptimised", starts)
+    assert calls == [False, False] and sw.SWEEP_DIAGNOSE is False
+    calls.clear()
+    sw.solve_point(ref, "reoptimised", starts, diagnose=True)
+    assert calls == [False, True]
+    assert sw.Task("reoptimised", (0,), {}, "", []).diagnose is False
+    from vaultopt.cli import build_parser
+    a = build_parser("sweep").parse_args(["sweep", "p.toml", "--vary", "pole.length=4.4:4.6:2",
+                                          "--diagnose"])
+    assert a.diagnose is True
+
+
 # ============================================================================ the CLI sweep
 def cli(*args, **kw):
     return subprocess.run([sys.executable, "-m", "vaultopt", *map(str, args)],

@@ -48,6 +48,10 @@ def register(add):
     s.add_argument("--force", action="store_true",
                    help="start the sweep in DIR over (deletes DIR, only if it is a sweep)")
     s.add_argument("--quiet", action="store_true", help="no progress bar or progress lines")
+    s.add_argument("--diagnose", action="store_true",
+                   help="for a point without a valid vault, also the least-work diagnosis of "
+                        "optimise (the muscle work a valid vault would need; about doubles "
+                        "the time of such a point)")
     s.set_defaults(func=cmd_sweep)
 
 
@@ -102,7 +106,8 @@ def cmd_sweep(a) -> int:
         with handle_signals():
             table, store = sweep_to_dir(prob, axes, out, technique=a.technique,
                                         workers=a.workers, scheduler=a.scheduler,
-                                        force=a.force, argv=sys.argv, progress=progress)
+                                        force=a.force, argv=sys.argv, progress=progress,
+                                        diagnose=a.diagnose)
     except Interrupted as exc:
         if bar is not None:
             bar.close()

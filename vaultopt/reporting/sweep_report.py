@@ -392,7 +392,8 @@ def sweep_json(table, base: Problem, extra=None) -> dict:
 
 # ============================================================================ the sweep directory
 def sweep_to_dir(base: Problem, vary, out, technique="both", workers=None, scheduler=None,
-                 force=False, argv=None, progress=None, vector="svg"):
+                 force=False, argv=None, progress=None, vector="svg",
+                 diagnose=sw.SWEEP_DIAGNOSE):
     """Run a sweep into the directory ``out`` (resumed if it holds the same sweep) and write
     sweep.csv, one result directory per point, sweep.json, summary.md and figures/.
 
@@ -415,7 +416,8 @@ def sweep_to_dir(base: Problem, vary, out, technique="both", workers=None, sched
     techs = sw.TECHNIQUE_CHOICES[technique]
     try:
         table = sw.run(base, grid, technique=technique, done=store.done(),
-                       on_result=store.on_result, progress=progress, engine=engine)
+                       on_result=store.on_result, progress=progress, engine=engine,
+                       diagnose=diagnose)
     except BaseException:
         part = sw.SweepTable(axes=grid.axes, rows=store.all_rows(techs), techniques=techs,
                              complete=False)
@@ -432,7 +434,8 @@ def sweep_to_dir(base: Problem, vary, out, technique="both", workers=None, sched
 
 
 def sweep(problem, vary, technique: str = "both", workers: int | None = None, scheduler=None,
-          out=None, force: bool = False, progress=None) -> sw.SweepTable:
+          out=None, force: bool = False, progress=None,
+          diagnose: bool = sw.SWEEP_DIAGNOSE) -> sw.SweepTable:
     """Vary problem keys over a grid; the technique re-optimised at every point and/or kept.
 
     Parameters
@@ -456,6 +459,9 @@ def sweep(problem, vary, technique: str = "both", workers: int | None = None, sc
         Start the sweep in ``out`` over.
     progress : callable, optional
         ``progress(row, n_done, n_total)`` after every point.
+    diagnose : bool
+        The least-work diagnosis of ``optimise`` for the points without a valid vault (off by
+        default: it explains a verdict and doubles its time; ``solve.sweep.SWEEP_DIAGNOSE``).
 
     Returns
     -------
@@ -466,6 +472,7 @@ def sweep(problem, vary, technique: str = "both", workers: int | None = None, sc
         problem = load_problem(problem)
     if out is None:
         return sw.run(problem, vary, technique=technique, workers=workers, scheduler=scheduler,
-                      progress=progress)
+                      progress=progress, diagnose=diagnose)
     return sweep_to_dir(problem, vary, out, technique=technique, workers=workers,
-                        scheduler=scheduler, force=force, progress=progress)[0]
+                        scheduler=scheduler, force=force, progress=progress,
+                        diagnose=diagnose)[0]

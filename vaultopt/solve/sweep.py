@@ -66,6 +66,11 @@ COLUMNS = ("technique", "converged", "verified", "outcome", "peak_height_m", "pe
            "status", "missed", "wall_s", "result_dir", "start", "attempts", "iterations")
 #: the start label of the problem's own initial guess
 OWN_GUESS = "problem's guess"
+#: the least-work diagnosis (optimise's ``diagnose``) for sweep points without a valid vault:
+#: off (``vaultopt sweep --diagnose`` turns it on). Measured on the 11 x 8 pole grid (main
+#: d770f5c): 346 s of the 640 s its 40 such points spent in their last start, and it found a
+#: valid vault for none of them (nor for any of the 32 of the earlier grid, docs/benchmarks.md)
+SWEEP_DIAGNOSE = False
 #: environment of local worker processes: one thread each (the cores are the workers)
 WORKER_ENV = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                                "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
@@ -243,7 +248,7 @@ class PointResult:
 
 
 def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS, None),),
-                idx: tuple = ()) -> PointResult:
+                idx: tuple = (), diagnose: bool = False) -> PointResult:
     """Solve one point of a sweep.
 
     Parameters
@@ -255,11 +260,14 @@ def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS
     starts : sequence of (label, init)
         For "reoptimised": the starts to try in turn until one converges; ``init`` is None (the
         problem's own guess) or (trajectory columns, TorqueProfile, release time s) of a
-        neighbour's optimum, as :func:`vaultopt.results.writing.init_from_result` gives. The
-        work-limit diagnosis of :func:`~vaultopt.solve.optimise.optimise` runs on the last
-        start only.
+        neighbour's optimum, as :func:`vaultopt.results.writing.init_from_result` gives.
     idx : tuple
         The point's grid indices (carried into the result).
+    diagnose : bool
+        Run the least-work diagnosis of :func:`~vaultopt.solve.optimise.optimise` (on the last
+        start only) for a point without a valid vault. Off by default (``SWEEP_DIAGNOSE``): it
+        explains a verdict, the feasibility phases on the refined meshes make it, and it took
+        54 % of the time of the points without a valid vault of the 11 x 8 pole grid.
 
     Returns
     -------
@@ -285,7 +293,7 @@ def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS
     best = None
     for k, (label, init) in enumerate(starts):
         ta = time.perf_counter()
-        res = optimise(problem, init=init, diagnose=(k == len(starts) - 1))
+        res = optimise(problem, init=init, diagnose=diagnose and k == len(starts) - 1)
         tried.append(dict(start=label, converged=bool(res.converged), status=res.status,
                           iterations=int(res.stats.get("iterations", 0)),
                           wall_s=time.perf_counter() - ta))
@@ -316,6 +324,7 @@ class Task:
     problem: dict            # the point's problem as a TOML-shaped dict (picklable)
     path: str
     starts: list             # [(label, init or None)]
+    diagnose: bool = False   # the least-work diagnosis of a point without a valid vault
 
 
 def _work(task: Task) -> PointResult:
@@ -323,7 +332,7 @@ def _work(task: Task) -> PointResult:
     t0 = time.perf_counter()
     try:
         problem = problem_from_dict(task.problem, path=task.path)
-        return solve_point(problem, task.technique, task.starts, task.idx)
+        return solve_point(problem, task.technique, task.starts, task.idx, task.diagnose)
     except Exception as exc:  # a failed point is a row, not a crash of the sweep
         log.exception("sweep point failed")
         return PointResult(task.technique, task.idx, None, time.perf_counter() - t0,
@@ -633,7 +642,8 @@ class Done:
 
 def run(base: Problem, vary, technique: str = "both", workers: int | None = None,
         scheduler=None, done: Mapping | None = None, on_result: Callable | None = None,
-        progress: Callable | None = None, engine=None) -> SweepTable:
+        progress: Callable | None = None, engine=None,
+        diagnose: bool = SWEEP_DIAGNOSE) -> SweepTable:
     """Run a sweep; the rows in memory (``vaultopt.sweep`` and ``vaultopt sweep`` write them).
 
     Parameters
@@ -659,6 +669,8 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
     engine : optional
         An engine of :func:`open_engine` to use instead of ``workers`` / ``scheduler``; ``run``
         closes it.
+    diagnose : bool
+        The least-work diagnosis for the points without a valid vault (``solve_point``).
 
     Returns
     -------
@@ -722,7 +734,7 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
                 todo.remove(k)
                 t, idx = k
                 task = Task(t, idx, problems[idx].to_dict(), problems[idx].path,
-                             starts_for(idx) if t == "reoptimised" else [])
+                             starts_for(idx) if t == "reoptimised" else [], diagnose)
                 pending[eng.submit(task)] = k
             if not pending:    # nothing ready and nothing running: cannot happen
                 raise RuntimeError("sweep walk stalled")  # pragma: no cover
