@@ -1127,7 +1127,6 @@ class Transcription:
                         # compiled in this run: not counted in the solve's time limit (_solve)
                         self.compile_s = _time.perf_counter() - t0
             self.cache_note = why
-            self.cache_note = why
             d.update(fns)
         return d["nlp"], {k: d[k] for k in ("grad_f", "jac_g", "hess_lag")}
 
