@@ -14,7 +14,7 @@ In one run, one after the other:
        ``git archive 2dace27 | tar -x -C /tmp/base`` -- run with ``PYTHONPATH=DIR``;
    (b) this tree, compiled NLP cache warm (one run first fills it, in ``--cache DIR`` or a
        temporary ``VAULTOPT_CACHE``, compiling in the run itself: ``VAULTOPT_NLP_COMPILE=wait``,
-       ~1-2 min once per structure and source version);
+       ~7 min (both stages, -O0 and -O1) once per structure and source version);
    (c) this tree with the NLP cache off (``VAULTOPT_NLP_CACHE=0``): the NLP generated.
    Then where the time of one warm run goes: a driver process times the imports, reading the
    problem, the initial guess (one simulation), the NLP (transcription + derivative functions
@@ -120,7 +120,7 @@ def main(argv=None):
     ap.add_argument("--no-cli", action="store_true")
     ap.add_argument("--no-point", action="store_true")
     ap.add_argument("--cache", help="the VAULTOPT_CACHE to use and keep (default: a temporary "
-                    "one; its compiled NLP takes ~1-2 min to fill)")
+                    "one; its compiled NLP takes ~7 min to fill, both stages)")
     ap.add_argument("--baseline-cache", help="the VAULTOPT_CACHE of the baseline tree (default: a "
                     "temporary one); give a warm one for a baseline that has the NLP cache, or its "
                     "runs compile in the background while the others are measured")

@@ -61,7 +61,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from vaultopt.model.elliptic import ELLIP_FE, ELLIP_KE, ellip_fd, ellip_KD, fd_partials
+from vaultopt.model.elliptic import ELLIP_KE, ellip_fd, ellip_KD, fd_partials
 
 #: bounds of the pole unknowns used by solvers and the NLP. p = L sqrt(R/B) stays below 2 pi (the
 #: second Euler mode) on the fundamental, stable family: at M = 0 it rises from pi (straight) to
@@ -519,10 +519,10 @@ class PoleSolver:
     def loads(self, sols, n: int = 201) -> dict:
         """The internal forces of ``profile`` (N, V, m; the same conventions) of several solved
         states at once, arrays (len(sols), n) over s = linspace(0, bending length, n): the
-        amplitude by ``jacobi_amplitude`` and the integrals at the top by Carlson's forms
-        (model/elliptic.py), numpy only -- no scipy, whose import costs ~0.3 s of a CLI run, and
-        one array pass instead of a Python loop per state (the pole envelope of every
-        trajectory row). tests/test_pole.py checks it against ``profile`` (scipy.special)."""
+        amplitude by ``jacobi_amplitude`` and the force direction from ``OUTPUTS_F`` (Carlson's
+        forms, model/elliptic.py), numpy and CasADi only -- no scipy, whose import costs ~0.3 s of
+        a CLI run, and one array pass instead of a Python loop per state (the pole envelope of
+        every trajectory row). tests/test_pole.py checks it against ``profile`` (scipy.special)."""
         B, L = self.props.stiffness, self.props.bending_length
         z = np.array([np.asarray(x.z, float) for x in sols]).reshape(-1, 3)
         p, k, ph = z[:, :1], z[:, 1:2], z[:, 2]
@@ -530,10 +530,11 @@ class PoleSolver:
         s = np.linspace(0.0, L, n)[None, :]
         _, Kk = jacobi_amplitude(0.0, k)
         amp, _ = jacobi_amplitude(lam * s - Kk, k)      # amplitude from -pi/2 at the pin
-        kr = k.ravel()
-        F, E = (np.asarray(v, float).ravel() for v in ELLIP_FE.map(len(kr))(ph, kr))
-        Kc, Ec = (np.asarray(v, float).ravel() for v in ELLIP_KE.map(len(kr))(kr))
-        xh, yh = 2.0 * (E + Ec) - (F + Kc), 2.0 * kr * np.cos(ph)
+        # xh, the top's distance along the force from the pin (elastica_terms), from the pole's
+        # own output function
+        par = np.array([self.par(x.chord, x.moment) for x in sols]).T
+        xh = np.asarray(OUTPUTS_F.map(len(sols))(z.T, par))[OUTPUT_NAMES.index("xh")]
+        yh = 2.0 * k.ravel() * np.cos(ph)
         alpha = np.arctan2(-yh, xh)[:, None]                 # force direction from the chord
         psi = -2.0 * np.arcsin(np.clip(k * np.sin(amp), -1.0, 1.0)) + alpha
         Rn = np.array([x.normal_force for x in sols], float)[:, None]

@@ -70,9 +70,9 @@ KEEP = 4
 CFLAGS = ["-fPIC", "-shared"]
 #: the optimisation levels compiled in turn, each library renamed over the one before: -O0 is
 #: there soon (the reference NLP: ~70 s CPU, 3.2 GB), -O1 evaluates the Jacobian 2.7x and the
-#: Hessian 2x faster (0.09 s of the reference's 53 Ipopt iterations) but takes ~340 s CPU and
-#: 4.3 GB (measured, docs/benchmarks.md "The CLI, fourth round"); a failed later stage keeps the
-#: library of the stage before
+#: Hessian 2x faster (0.12 s less over the reference's 68 Ipopt iterations) but takes ~340 s
+#: CPU and 4.3 GB (measured, docs/benchmarks.md "The CLI, fourth round"); a failed later stage
+#: keeps the library of the stage before
 STAGES = ("-O0", "-O1")
 #: a lock older than this is stale (its compiler killed without cleaning up), s
 LOCK_STALE_S = 3600.0
