@@ -189,3 +189,27 @@ def test_robustness_light_slow_athlete_is_not_declared_infeasible():
     assert "not proven infeasible" in r["message"]
     lv = [float(x) for x in r["least_violation"].split()]
     assert all(b < a for a, b in zip(lv, lv[1:])), lv
+
+
+def test_first_solve_expects_an_infeasible_problem(monkeypatch):
+    """The first solve uses Ipopt's heuristic for an expected infeasible problem
+    (``FIRST_SOLVE_OPTIONS``): on a problem with no valid vault (shoulder torque capped at 40 N m,
+    4 intervals only) Ipopt gives up in fewer iterations than without it (47 against 72), and the
+    verdict, which rests on the feasibility phase, is the same: the same least violation and
+    closest vault."""
+    import vaultopt.solve.optimise as opt
+
+    p = reference(limits={"M2_max": 40.0},
+                  optimisation={"mesh_intervals": 4, "verdict_max_mesh": 4})
+    runs = {}
+    for name, options in (("heuristic", opt.FIRST_SOLVE_OPTIONS), ("plain", {})):
+        monkeypatch.setattr(opt, "FIRST_SOLVE_OPTIONS", options)
+        runs[name] = optimise(p, diagnose=False)
+    first = {k: r.stats["solves"][0] for k, r in runs.items()}
+    assert all(f["what"] == "first solve" and f["status"] == "Infeasible_Problem_Detected"
+               for f in first.values()), first
+    assert first["heuristic"]["iterations"] < first["plain"]["iterations"], first
+    va, vb = (runs[k].stats["verdict"] for k in ("heuristic", "plain"))
+    assert va["meshes"] == vb["meshes"] == [4]
+    assert abs(va["least_violation"][0] - vb["least_violation"][0]) < 1e-6, (va, vb)
+    assert abs(runs["heuristic"].peak_height_m - runs["plain"].peak_height_m) < 1e-4

@@ -164,6 +164,14 @@ FIRST_SOLVE_SHARE = 0.5
 #: optimum, mass_arms+15 0.07 mm lower), 20 % less CPU on six warm sweep points (less fill per
 #: factorization); docs/benchmarks.md, "The CLI, fourth round"
 IPOPT_ORDERING = {"mumps_pivot_order": 6}
+#: Ipopt options of the first solve (the one a verdict follows when it fails): Ipopt's
+#: heuristic for a problem expected to be infeasible calls the restoration phase sooner and
+#: asks it for more reduction of the violation, so a locally infeasible problem is reported
+#: sooner; the verdict itself (feasibility phases) is as before. Measured on the 25 problems of
+#: bench/robustness.py against main 57956ef: the 16 solved ones reach the same optima
+#: (15 in the same iterations, "light" 104 -> 116), the 9 others the same verdicts and closest
+#: vaults in 24 % fewer iterations (5264 -> 4009); docs/benchmarks.md, "The grid, fifth round"
+FIRST_SOLVE_OPTIONS = {"expect_infeasible_problem": "yes"}
 #: Ipopt statuses that mean a cap stopped the solve (not an answer about the problem)
 CAP_STATUSES = {"Maximum_Iterations_Exceeded": "iterations",
                 "Maximum_WallTime_Exceeded": "time", "Maximum_CpuTime_Exceeded": "time"}
@@ -226,15 +234,18 @@ class _Run:
     def transcription(self, mesh, **kw) -> Transcription:
         return _call(Transcription, _spec(self.problem, mesh, **kw))
 
-    def solve(self, tr: Transcription, w0, what: str, share: float = 1.0) -> dict:
+    def solve(self, tr: Transcription, w0, what: str, share: float = 1.0,
+              options=None) -> dict:
         """One Ipopt solve within the caps: ``max_iter`` iterations and the time left (``share``
-        of it). Ipopt's default start options also for warm starts: a start kept close to the
-        bounds (bound_push, bound_frac 1e-6) was measured to cost 137 s against 12 s (light
-        athlete, elastic, 12 -> 24 intervals: MUMPS on a nearly singular system)."""
+        of it); ``options``: Ipopt options of this solve only. Ipopt's default start options
+        also for warm starts: a start kept close to the bounds (bound_push, bound_frac 1e-6) was
+        measured to cost 137 s against 12 s (light athlete, elastic, 12 -> 24 intervals: MUMPS
+        on a nearly singular system)."""
         deadline = time.perf_counter() + share * max(self.left(), 0.0)
         with self.quiet():
             out = _call(tr.solve, w0, progress=self.progress, max_iter=self.max_iter,
-                        tol=self.tol, deadline=deadline, options=self.options)
+                        tol=self.tol, deadline=deadline,
+                        options={**self.options, **(options or {})})
         self.end += out.get("compile_s", 0.0)   # VAULTOPT_NLP_COMPILE=wait: not in the limit
         cap = CAP_STATUSES.get(out["status"])
         if cap and not out["success"] and self.cap != "time":
@@ -554,7 +565,8 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
         tr = run.transcription(mesh)
         w0 = _call(guess_from_trajectory, tr, *guess)
         out = run.solve(tr, w0, "first solve" if attempt == 0 else "refined mesh",
-                        share=FIRST_SOLVE_SHARE if attempt == 0 else 1.0)
+                        share=FIRST_SOLVE_SHARE if attempt == 0 else 1.0,
+                        options=FIRST_SOLVE_OPTIONS if attempt == 0 else None)
         # a refinement keeps the label of how the first mesh was solved
         how = "direct" if last is None else last.how
         if not out["success"]:
