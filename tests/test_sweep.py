@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import vaultopt
@@ -394,6 +395,31 @@ def _fake_table():
                              "wall_s": 1.0, "result_dir": f"points/{tech}/{i}_{j}",
                              "start": "", "attempts": 1, "iterations": 10})
     return sw.SweepTable(axes=axes, rows=sw.sort_rows(sw.Grid(axes), rows))
+
+
+def test_height_figure_joins_no_reoptimised_point_without_a_valid_vault(ref):
+    """1-D: a re-optimised point without a valid vault is marked at its closest vault's height
+    but no line leads to it (a coach would read the line as a height the technique reaches);
+    the kept technique's vaults, valid or not, stay joined (thesis figs 6.8, 6.9)."""
+    t = _fake_table()
+    axes = (t.axes[0],)
+    rows = [dict(r) for r in t.rows if r["pole.length"] == 4.4]
+    for r in rows:
+        del r["pole.length"]
+    t1 = sw.SweepTable(axes=axes, rows=sw.sort_rows(sw.Grid(axes), rows))
+    closest = next(r["peak_height_m"] for r in rows
+                   if r["technique"] == "reoptimised" and not r["converged"])
+    kept = sorted(r["peak_height_m"] for r in rows if r["technique"] == "kept")
+    ax = rep.height_figure(t1, ref).axes[0]
+    joined = [np.asarray(ln.get_ydata(), float) for ln in ax.get_lines()
+              if np.isfinite(np.asarray(ln.get_ydata(), float)).sum() >= 2]
+    assert not any(np.any(np.isclose(y, closest)) for y in joined)
+    assert any(sorted(y[np.isfinite(y)]) == kept for y in joined)     # kept: one line
+    marked = [ln for ln in ax.get_lines() if len(ln.get_ydata()) == 1
+              and np.isclose(ln.get_ydata()[0], closest)]
+    assert marked                                                     # but it is marked
+    labels = [h.get_text() for h in ax.get_legend().get_texts()]
+    assert any("closest vault found" in x for x in labels)
 
 
 def test_height_map_and_summary(ref):

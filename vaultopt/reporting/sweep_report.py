@@ -94,13 +94,20 @@ def _reasons(table) -> list:
 @styled
 def height_figure(table, base: Problem | None = None):
     """Peak CoM height against the one varied key: re-optimised and kept, infeasible points
-    marked by their reason, the best point starred."""
+    marked by their reason, the best point starred.
+
+    A kept point that is not a valid vault is still the vault those torques give: it is joined
+    to its neighbours by a faint line (thesis figs 6.8, 6.9). A re-optimised point without a
+    valid vault has no optimum: it is marked at the height of the closest vault found (least
+    violation of the limits) and not joined, so that no line suggests a height the athlete
+    could reach there."""
     (ax_i,) = varied_axes(table)
     key = table.axes[ax_i].key
     fig = new_figure(6.5, 4.2)
     ax = fig.subplots()
     reasons = _reasons(table)
     handles = []
+    closest = False      # a re-optimised point without a valid vault is drawn
     for tech in table.techniques:
         rows = table.of(tech)
         if not rows:
@@ -109,8 +116,12 @@ def height_figure(table, base: Problem | None = None):
         x = np.array([r[key] for r in rows])
         h_all = np.array([r["peak_height_m"] for r in rows])
         ok = np.array([sw.feasible(r) for r in rows])
-        # a faint line through every vault (valid or not), markers on the valid ones
-        ax.plot(x, h_all, color=st["color"], ls=st["ls"], alpha=0.35, lw=1.0)
+        # kept: a faint line through every simulated vault (valid or not); markers on the
+        # valid ones, joined where neighbours are both valid
+        if tech == "kept":
+            ax.plot(x, h_all, color=st["color"], ls=st["ls"], alpha=0.35, lw=1.0)
+        elif not ok.all():
+            closest = True
         ax.plot(x, np.where(ok, h_all, np.nan), color=st["color"], ls=st["ls"],
                 marker=st["marker"], ms=4)
         handles.append(Line2D([], [], color=st["color"], ls=st["ls"], marker=st["marker"],
@@ -132,6 +143,9 @@ def height_figure(table, base: Problem | None = None):
         handles.append(Line2D([], [], ls="none", marker=MARKERS[reasons.index(why) % len(MARKERS)],
                               mfc="none", mec="0.3", ms=7,
                               label=f"not a valid vault: {why}"))
+    if closest:
+        handles.append(Line2D([], [], ls="none", label="open marker, re-optimised: the height "
+                                                      "of the closest vault found"))
     best = table.best()
     if best is not None:
         ax.plot([best[key]], [best["peak_height_m"]], ls="none", marker="*", ms=15,
