@@ -397,6 +397,30 @@ def _fake_table():
     return sw.SweepTable(axes=axes, rows=sw.sort_rows(sw.Grid(axes), rows))
 
 
+def test_another_problem_in_the_sweep_directory_is_named_by_its_keys(ref, tmp_path):
+    """Resuming into a directory of the same problem name swept with other values refuses and
+    names the keys that differ (it said only "a different problem", also when the only
+    difference was a key added by a newer vaultopt, absent from the directory's problem.toml)."""
+    from vaultopt.results.store import ResultError
+    from vaultopt.results.sweep_store import SweepStore
+
+    grid = sw.Grid(sw.as_axes({"pole.stiffness": [2400.0, 2600.0]}))
+    out = tmp_path / "s"
+    SweepStore(out, ref, grid)                     # the directory: marker and problem.toml
+    changed = set_keys(ref, {"optimisation.tol": 1e-7})
+    with pytest.raises(ResultError) as e:
+        SweepStore(out, changed, grid)
+    assert "differs in optimisation.tol" in str(e.value) and "--force" in str(e.value)
+    # a key the directory's problem.toml lacks, as an older vaultopt wrote it
+    text = (out / "problem.toml").read_text()
+    (out / "problem.toml").write_text("\n".join(
+        ln for ln in text.splitlines() if not ln.startswith("torque_smoothing")))
+    with pytest.raises(ResultError) as e:
+        SweepStore(out, changed, grid)
+    assert "optimisation.tol, optimisation.torque_smoothing" in str(e.value)
+    assert "added by a newer vaultopt" in str(e.value)
+
+
 def test_height_figure_joins_no_reoptimised_point_without_a_valid_vault(ref):
     """1-D: a re-optimised point without a valid vault is marked at its closest vault's height
     but no line leads to it (a coach would read the line as a height the technique reaches);

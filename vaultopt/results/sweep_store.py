@@ -28,6 +28,7 @@ import shutil
 import sys
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 
 from vaultopt.problem.types import Problem
@@ -157,7 +158,8 @@ class SweepStore:
                 shutil.rmtree(self.out)
             elif marker.get("definition") != self.defn:
                 raise store.ResultError(
-                    f"{self.out}: holds another sweep ({_differs(marker.get('definition'), self.defn)}"
+                    f"{self.out}: holds another sweep "
+                    f"({_differs(marker.get('definition'), self.defn, self.out, base)}"
                     "); use --force to start it over, or another --out")
             else:
                 self.resumed = True
@@ -232,16 +234,46 @@ class SweepStore:
             write_file_atomic(self.out / name, content)
 
 
-def _differs(old, new) -> str:
+def _differs(old, new, out=None, base: Problem | None = None) -> str:
+    """In words, how the sweep recorded in ``out`` differs from the one asked for."""
     if not isinstance(old, dict):
         return "no definition recorded"
     if old.get("problem_sha256") != new["problem_sha256"]:
-        return "a different problem" + (f" ({old.get('problem')})"
-                                        if old.get("problem") != new["problem"] else "")
+        if old.get("problem") != new["problem"]:
+            return f"a different problem ({old.get('problem')})"
+        keys = _changed_keys(out, base) if out is not None and base is not None else []
+        if keys:
+            shown = ", ".join(keys[:4]) + (f" and {len(keys) - 4} more" if len(keys) > 4 else "")
+            return (f"the problem as swept differs in {shown}; a key the directory's "
+                    "problem.toml does not have may have been added by a newer vaultopt")
+        return "a different problem"
     ov, nv = old.get("vary", {}), new["vary"]
     if list(ov) != list(nv):
         return f"varies {', '.join(ov)}, not {', '.join(nv)}"
     return "other values of " + ", ".join(k for k in nv if ov.get(k) != nv[k])
+
+
+def _changed_keys(out, base: Problem) -> list:
+    """The dotted keys whose values differ between ``out``/problem.toml and ``base`` (as
+    written: to_toml), or [] if that file cannot be read."""
+    def flat(d, prefix=""):
+        items = {}
+        for k, v in d.items():
+            if isinstance(v, dict):
+                items.update(flat(v, f"{prefix}{k}."))
+            else:
+                items[f"{prefix}{k}"] = v
+        return items
+
+    try:
+        a = flat(tomllib.loads((Path(out) / "problem.toml").read_text()))
+    except (OSError, ValueError):
+        return []
+    b = flat(tomllib.loads(base.to_toml()))
+    return sorted(k for k in set(a) | set(b) if a.get(k, _MISSING) != b.get(k, _MISSING))
+
+
+_MISSING = object()
 
 
 def load_sweep(path) -> SweepTable:
