@@ -4,7 +4,9 @@ and, when no solution is found, a verdict you can trust.
 1. Initial guess: forward simulation of the problem's hand-tuned profile (IDAS), its states,
    pole unknowns and powers interpolated onto the collocation points (or ``--init DIR``: a
    previous result's trajectory and torques).
-2. Solve the NLP of collocation.py with Ipopt (MUMPS, exact Hessian from CasADi SX).
+2. Solve the NLP of collocation.py with Ipopt (MUMPS, exact Hessian from CasADi SX); the first
+   solve with Ipopt's heuristic for an expected infeasible problem (``FIRST_SOLVE_OPTIONS``),
+   which gives up sooner when there is no vault meeting every limit.
 3. Verify: re-simulate the optimal piecewise-linear torques (and pole) with the accurate forward
    integrator, releasing at the optimal release time T (where the NLP has the chord at the
    release ratio); compare the peak heights.
