@@ -234,14 +234,14 @@ class SweepStore:
             write_file_atomic(self.out / name, content)
 
 
-def _differs(old, new, out=None, base: Problem | None = None) -> str:
+def _differs(old, new, out, base: Problem) -> str:
     """In words, how the sweep recorded in ``out`` differs from the one asked for."""
     if not isinstance(old, dict):
         return "no definition recorded"
     if old.get("problem_sha256") != new["problem_sha256"]:
         if old.get("problem") != new["problem"]:
             return f"a different problem ({old.get('problem')})"
-        keys = _changed_keys(out, base) if out is not None and base is not None else []
+        keys = _changed_keys(out, base)
         if keys:
             shown = ", ".join(keys[:4]) + (f" and {len(keys) - 4} more" if len(keys) > 4 else "")
             return (f"the problem as swept differs in {shown}; a key the directory's "
@@ -270,10 +270,8 @@ def _changed_keys(out, base: Problem) -> list:
     except (OSError, ValueError):
         return []
     b = flat(tomllib.loads(base.to_toml()))
-    return sorted(k for k in set(a) | set(b) if a.get(k, _MISSING) != b.get(k, _MISSING))
-
-
-_MISSING = object()
+    missing = object()
+    return sorted(k for k in set(a) | set(b) if a.get(k, missing) != b.get(k, missing))
 
 
 def load_sweep(path) -> SweepTable:
