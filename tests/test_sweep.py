@@ -163,19 +163,24 @@ def test_infeasible_points_are_rows_with_reasons(ref):
     assert t.best()["optimisation.max_iter"] == 500
 
 
+def _never_converging(calls, flag):
+    """A stand-in for optimise that records the keyword ``flag`` of every call and converges
+    never."""
+    from types import SimpleNamespace
+
+    def fake_optimise(problem, init=None, diagnose=True, feasibility_first=False):
+        calls.append(dict(diagnose=diagnose, feasibility_first=feasibility_first)[flag])
+        return SimpleNamespace(converged=False, status="Infeasible", stats=dict(
+            iterations=3, solved="infeasible", constraint_violation=1.0))
+    return fake_optimise
+
+
 def test_least_work_diagnosis_only_when_asked(monkeypatch, ref):
     """A point without a valid vault: optimise's least-work diagnosis (which explains a verdict,
     at about the cost of the verdict itself) is off in sweeps unless asked for, and then runs on
     the last start only; the flag reaches the workers (Task) and the CLI has --diagnose."""
-    from types import SimpleNamespace
     calls = []
-
-    def fake_optimise(problem, init=None, diagnose=True):
-        calls.append(diagnose)
-        return SimpleNamespace(converged=False, status="Infeasible", stats=dict(
-            iterations=3, solved="infeasible", constraint_violation=1.0))
-
-    monkeypatch.setattr(sw, "optimise", fake_optimise)
+    monkeypatch.setattr(sw, "optimise", _never_converging(calls, "diagnose"))
     starts = [("a neighbour", None), (sw.OWN_GUESS, None)]
     sw.solve_point(ref, "reoptimised", starts)
     assert calls == [False, False] and sw.SWEEP_DIAGNOSE is False
@@ -187,6 +192,36 @@ def test_least_work_diagnosis_only_when_asked(monkeypatch, ref):
     a = build_parser("sweep").parse_args(["sweep", "p.toml", "--vary", "pole.length=4.4:4.6:2",
                                           "--diagnose"])
     assert a.diagnose is True
+
+
+def test_own_guess_goes_straight_to_the_verdict_away_from_the_seed(monkeypatch, ref):
+    """The walk: every point but the seed starts the problem's own guess with the verdict's
+    feasibility phase (optimise's ``feasibility_first``), a neighbour's optimum with the
+    ordinary first solve; the seed, whose only start is the own guess, with the first solve."""
+    calls = []
+    monkeypatch.setattr(sw, "optimise", _never_converging(calls, "feasibility_first"))
+    starts = [("a neighbour", None), (sw.OWN_GUESS, None)]
+    sw.solve_point(ref, "reoptimised", starts, own_guess_verdict=True)
+    assert calls == [False, True]
+    calls.clear()
+    sw.solve_point(ref, "reoptimised", starts)
+    assert calls == [False, False]
+
+    class Capture(sw._Inline):
+        def __init__(self):
+            self.tasks = []
+
+        def submit(self, task):
+            self.tasks.append(task)
+            f = sw.cf.Future()
+            f.set_result(sw.PointResult(task.technique, task.idx, None, 0.0, error="not run"))
+            return f
+
+    eng = Capture()
+    sw.run(ref, {"pole.stiffness": [2422.0, 2522.0, 2622.0]}, technique="reoptimise",
+           engine=eng)
+    flags = {t.idx: t.own_guess_verdict for t in eng.tasks}
+    assert flags == {(1,): False, (0,): True, (2,): True}, flags
 
 
 # ============================================================================ the CLI sweep

@@ -213,3 +213,28 @@ def test_first_solve_expects_an_infeasible_problem(monkeypatch):
     assert va["meshes"] == vb["meshes"] == [4]
     assert abs(va["least_violation"][0] - vb["least_violation"][0]) < 1e-6, (va, vb)
     assert abs(runs["heuristic"].peak_height_m - runs["plain"].peak_height_m) < 1e-4
+
+
+def test_feasibility_first_gives_the_same_verdict_without_the_first_solve():
+    """``optimise(feasibility_first=True)`` (a sweep's own-guess start away from the seed) goes
+    straight to the verdict's feasibility phase: on a problem with no valid vault (M2 <= 40 N m,
+    4 intervals) no "first solve" runs and the verdict, least violation and closest vault are
+    those of the ordinary path; on the solvable reference (4 intervals) the feasibility phase
+    meets every limit, the problem is solved again from there ("recovered") and reaches the
+    ordinary path's optimum."""
+    opt = dict(mesh_intervals=4, verdict_max_mesh=4)
+    p = reference(limits={"M2_max": 40.0}, optimisation=opt)
+    plain, first = optimise(p, diagnose=False), optimise(p, diagnose=False, feasibility_first=True)
+    assert [s["what"] for s in first.stats["solves"]] == [
+        "feasibility phase (least violation of the limits)"], first.stats["solves"]
+    assert plain.stats["solves"][0]["what"] == "first solve"
+    assert first.stats["solved"] == plain.stats["solved"] == "infeasible"
+    assert first.message == plain.message
+    va, vb = first.stats["verdict"], plain.stats["verdict"]
+    assert va["least_violation"] == vb["least_violation"]
+    assert first.peak_height_m == plain.peak_height_m
+    q = reference(optimisation=opt)
+    a, b = optimise(q, diagnose=False), optimise(q, diagnose=False, feasibility_first=True)
+    assert a.converged and b.converged and a.stats["solved"] == "direct"
+    assert b.stats["solved"] == "recovered", b.stats["solves"]
+    assert abs(a.peak_height_m - b.peak_height_m) < 1e-5, (a.peak_height_m, b.peak_height_m)

@@ -534,7 +534,7 @@ def _conclusive(info: dict) -> bool:
 
 
 def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_limit=None,
-             max_iter=None) -> OptimiseResult:
+             max_iter=None, feasibility_first=False) -> OptimiseResult:
     """Optimal torques (and pole / take-off where free) for ``problem``; see module docstring.
 
     ``init``: None, or (trajectory columns, TorqueProfile, T) of an earlier result.
@@ -544,6 +544,11 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
     ``time_limit`` (s), ``max_iter`` (Ipopt iterations per solve): instead of
     ``optimisation.time_limit`` / ``max_iter``. Hitting either is reported like an infeasible
     verdict: the closest vault found and what it misses.
+    ``feasibility_first``: start with the verdict's feasibility phase instead of the first
+    solve, for a problem that is expected to have no valid vault (a sweep point none of whose
+    neighbours has one). The verdict rests on the same feasibility phases from the same start;
+    a feasibility phase that meets every limit is solved again from there ("recovered"), and
+    if no feasibility phase converges the ordinary first solve runs after all.
     """
     o = problem.optimisation
     run = _Run(problem, progress, time_limit, max_iter)
@@ -565,13 +570,20 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
     last = None       # the last attempt (a re-simulated solve)
     for attempt in range(o.max_refinements + 1):
         tr = run.transcription(mesh)
-        w0 = _call(guess_from_trajectory, tr, *guess)
-        out = run.solve(tr, w0, "first solve" if attempt == 0 else "refined mesh",
-                        share=FIRST_SOLVE_SHARE if attempt == 0 else 1.0,
-                        options=FIRST_SOLVE_OPTIONS if attempt == 0 else None)
-        # a refinement keeps the label of how the first mesh was solved
-        how = "direct" if last is None else last.how
-        if not out["success"]:
+        out = None
+        if attempt == 0 and feasibility_first:
+            tr, out, how, verdict = _verdict(run, tr, None, guess, diagnose)
+            if out is None:        # no feasibility phase converged: the first solve after all
+                verdict = None
+        decided = out is not None
+        if out is None:
+            w0 = _call(guess_from_trajectory, tr, *guess)
+            out = run.solve(tr, w0, "first solve" if attempt == 0 else "refined mesh",
+                            share=FIRST_SOLVE_SHARE if attempt == 0 else 1.0,
+                            options=FIRST_SOLVE_OPTIONS if attempt == 0 else None)
+            # a refinement keeps the label of how the first mesh was solved
+            how = "direct" if last is None else last.how
+        if not out["success"] and not decided:
             if attempt == 0:
                 tr, out, how, verdict = _verdict(run, tr, out, guess, diagnose)
             else:

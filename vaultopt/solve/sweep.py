@@ -14,8 +14,10 @@ The walk. The seed is the grid point nearest to the problem's own values; it sta
 problem's own guess (the hand-tuned profile simulated). Every other point is at index (Manhattan)
 distance k >= 1 from the seed and has one or more *parents*, its grid neighbours at distance
 k - 1; it is submitted once its parents are finished, with their optima as starts (converged
-parents first, in axis order), then the problem's own guess. A point that fails from one start
-is tried from the next before it is reported as infeasible. The starts of a point depend only
+parents first, in axis order), then the problem's own guess, which away from the seed goes
+straight to the verdict's feasibility phase (``optimise``'s ``feasibility_first``: the walk
+reaches it only when no parent's optimum was there or those starts failed). A point that fails
+from one start is tried from the next before it is reported as infeasible. The starts of a point depend only
 on the grid, never on which worker finished first, so a sweep gives the same table on one worker
 or many, and when resumed.
 
@@ -248,7 +250,8 @@ class PointResult:
 
 
 def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS, None),),
-                idx: tuple = (), diagnose: bool = False) -> PointResult:
+                idx: tuple = (), diagnose: bool = False,
+                own_guess_verdict: bool = False) -> PointResult:
     """Solve one point of a sweep.
 
     Parameters
@@ -268,6 +271,13 @@ def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS
         start only) for a point without a valid vault. Off by default (``SWEEP_DIAGNOSE``): it
         explains a verdict, the feasibility phases on the refined meshes make it, and it took
         54 % of the time of the points without a valid vault of the 11 x 8 pole grid.
+    own_guess_verdict : bool
+        Start the problem's own guess with the verdict's feasibility phase instead of the first
+        solve (``optimise``'s ``feasibility_first``). The walk sets it for every point but the
+        seed: it reaches that start only when no neighbour's optimum was there to start from
+        (no neighbour has a valid vault) or when those starts failed, and for such a point the
+        first solve only takes Ipopt to where it gives up (30-200 iterations) before the
+        feasibility phases that make the verdict.
 
     Returns
     -------
@@ -293,7 +303,8 @@ def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS
     best = None
     for k, (label, init) in enumerate(starts):
         ta = time.perf_counter()
-        res = optimise(problem, init=init, diagnose=diagnose and k == len(starts) - 1)
+        res = optimise(problem, init=init, diagnose=diagnose and k == len(starts) - 1,
+                       feasibility_first=own_guess_verdict and label == OWN_GUESS)
         tried.append(dict(start=label, converged=bool(res.converged), status=res.status,
                           iterations=int(res.stats.get("iterations", 0)),
                           wall_s=time.perf_counter() - ta))
@@ -325,6 +336,7 @@ class Task:
     path: str
     starts: list             # [(label, init or None)]
     diagnose: bool = False   # the least-work diagnosis of a point without a valid vault
+    own_guess_verdict: bool = False   # the own guess straight to the feasibility phase
 
 
 def _work(task: Task) -> PointResult:
@@ -332,7 +344,8 @@ def _work(task: Task) -> PointResult:
     t0 = time.perf_counter()
     try:
         problem = problem_from_dict(task.problem, path=task.path)
-        return solve_point(problem, task.technique, task.starts, task.idx, task.diagnose)
+        return solve_point(problem, task.technique, task.starts, task.idx, task.diagnose,
+                           task.own_guess_verdict)
     except Exception as exc:  # a failed point is a row, not a crash of the sweep
         log.exception("sweep point failed")
         return PointResult(task.technique, task.idx, None, time.perf_counter() - t0,
@@ -734,7 +747,8 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
                 todo.remove(k)
                 t, idx = k
                 task = Task(t, idx, problems[idx].to_dict(), problems[idx].path,
-                             starts_for(idx) if t == "reoptimised" else [], diagnose)
+                             starts_for(idx) if t == "reoptimised" else [], diagnose,
+                             own_guess_verdict=idx != seed)
                 pending[eng.submit(task)] = k
             if not pending:    # nothing ready and nothing running: cannot happen
                 raise RuntimeError("sweep walk stalled")  # pragma: no cover
