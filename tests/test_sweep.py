@@ -492,3 +492,27 @@ def test_height_map_and_summary(ref):
     assert "B in [2600, 2600], L in [4.4, 4.6]" in md
     assert "| kept | 6 | 1 | 5 | 5 throws the athlete back |" in md
     assert "| re-optimised | 6 | 4 | 2 | 2 throws the athlete back |" in md
+
+
+def test_reason_of_a_conclusive_verdict_names_the_limit_its_closest_vault_misses():
+    """A re-optimised point proven to have no valid vault whose closest vault re-simulates as a
+    valid vault has no outcome words: its reason is the first limit that vault misses, not the
+    bare "no valid vault" (B 2800 N m², L 4.5 m of the shipped pole map). Other verdicts keep
+    their own leading words."""
+    base = dict(technique="reoptimised", converged=False, verified=False, outcome="valid")
+    proven = dict(base, missed=(
+        "no valid vault: no vault meets every limit (least violation 0.18 on 12 -> 0.12 on 24 "
+        "intervals: no longer shrinking with a finer mesh); the closest vault found on 24 "
+        "intervals (least weighted violation of the limits, the model's equations exact) "
+        "misses; body angle at release (inverted) 2.291 rad < 2.4 rad at t = 0.849 s; "
+        "work 21 % > 20 %"))
+    assert rep.reason_of(proven) == (
+        "the closest vault misses: body angle at release (inverted)")
+    capped = dict(base, missed=(
+        "no valid vault: stopped by the time limit of 60 s before a verdict (x); the solver's "
+        "last iterate (not a solution of the model's equations either) misses; work 30 % > 20 %"))
+    assert rep.reason_of(capped) == "no valid vault"
+    open_ = dict(base, missed="no valid vault found, not proven infeasible: least violation ...")
+    assert rep.reason_of(open_) == "no valid vault found, not proven infeasible"
+    back = dict(base, outcome="thrown_back", missed="throws the athlete back; " + proven["missed"])
+    assert rep.reason_of(back) == "throws the athlete back"

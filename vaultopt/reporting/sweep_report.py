@@ -15,6 +15,7 @@ Keys with a single value do not count as varied for the figures.
 from __future__ import annotations
 
 import math
+import re
 import time
 
 import numpy as np
@@ -45,15 +46,33 @@ _TECH_WORD = {"reoptimised": "re-optimised", "kept": "kept"}
 def reason_of(row) -> str:
     """The reason of an infeasible point in a few words ('' for a feasible one): the leading
     words of its ``missed`` ("throws the athlete back", "peak beyond the bar zone",
-    "no vault meets every limit", ...)."""
+    "no valid vault found, not proven infeasible", ...); for a conclusive verdict whose closest
+    vault re-simulates as valid, the first limit that vault misses ("the closest vault misses:
+    body angle at release (inverted)")."""
     if sw.feasible(row):
         return ""
     if row["outcome"] == "error":
         return "the computation failed"
-    words = (row.get("missed") or "").split(";")[0].split(":")[0].strip()
+    missed = row.get("missed") or ""
+    words = missed.split(";")[0].split(":")[0].strip()
     if row["converged"] and row.get("verified") is False and row["outcome"] == "valid":
         return "not verified by the re-simulation"
+    if missed.startswith(_PROVEN) and _MISSES in missed:
+        # the verdict's own words say only that there is none (the closest vault re-simulates
+        # as a valid vault, so there are no outcome words): the limit it misses first
+        # ("... misses; body angle at release (inverted) 2.29 rad < 2.4 rad at t = 0.849 s")
+        first = missed.split(_MISSES, 1)[1].split(";")[0]
+        limit = re.split(r" [-+]?\d", first, maxsplit=1)[0].strip()
+        if limit:
+            return f"the closest vault misses: {limit}"
     return words or row["outcome"]
+
+
+#: a re-optimised row's ``missed`` when the verdict is conclusive (``optimise``'s message)
+_PROVEN = "no valid vault: no vault meets every limit"
+#: where the closest vault's missed limits start in a re-optimised row's ``missed``
+#: (``optimise``'s message)
+_MISSES = "misses; "
 
 
 def _fmt(v: float) -> str:
