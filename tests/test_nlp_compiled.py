@@ -221,6 +221,26 @@ def test_stages_replace_the_library_and_a_failed_later_stage_keeps_the_earlier(
             p.unlink()
 
 
+def test_a_large_nlp_gets_the_first_stage_only(cache, tmp_path_factory, monkeypatch):
+    """C larger than ``LATER_STAGE_MAX_BYTES`` is compiled at the first stage only (the elastic
+    problem's 24-interval C ran -O1 for 15 min with 13 GB): the library is the -O0 one, no
+    .failed note; at the limit both stages run."""
+    cache.mkdir()
+    for limit, content in ((5, "-O0"), (6, "-O1")):
+        monkeypatch.setattr(nlp_cache, "LATER_STAGE_MAX_BYTES", limit)
+        c, lib, lock = cache / "nlp_x_1.c", cache / "nlp-x.so", cache / "nlp-compiling.lock"
+        c.write_text("int x;")                                         # 6 bytes
+        lock.write_text("1")
+        cc = _fake_cc(tmp_path_factory.mktemp("cc"), "")
+        assert nlp_cache.compile_library(cc, str(c), str(lib), str(lock),
+                                         stages=("-O0", "-O1")) == ""
+        assert lib.read_text().strip() == content
+        assert sorted(p.name for p in cache.iterdir()) == ["nlp-x.so"]
+        nlp_cache.clear()
+        for p in cache.iterdir():
+            p.unlink()
+
+
 def test_a_stopped_compiler_leaves_nothing_behind(cache):
     """The detached compiler stopped (SIGTERM) while it waits for its run's end: the C and the
     lock removed, exit status 128 + 15, no library."""

@@ -14,8 +14,8 @@ that does not find its library builds the SX functions as before, writes their C
 directory (0.05 s) and starts a detached compiler process (``start_compile``: its own session,
 nice 10, no terminal, stdout/stderr on /dev/null), which waits for that run to end (its stdin,
 a pipe the run holds, closes; at most ``PARENT_WAIT_S``), so that it never slows the run, then
-compiles at each level of ``STAGES`` (-O0, then -O1) to a temporary name and renames the
-library into place, so that a later run finds the -O0 one within a minute or two and the faster
+compiles at each level of ``STAGES`` (-O0, then -O1, the latter only for C of at most
+``LATER_STAGE_MAX_BYTES``) to a temporary name and renames the library into place, so that a later run finds the -O0 one within a minute or two and the faster
 -O1 one after that. One lock file per cache directory (``lock_path``, its process id inside; a
 stale one -- its process gone, or older than ``LOCK_STALE_S`` -- is replaced) keeps two runs
 from compiling at once (the same structure, or two, each needing ~3 GB); a run that finds it
@@ -74,6 +74,11 @@ CFLAGS = ["-fPIC", "-shared"]
 #: CPU and 4.3 GB (measured, docs/benchmarks.md "The CLI, fourth round"); a failed later stage
 #: keeps the library of the stage before
 STAGES = ("-O0", "-O1")
+#: the stages after the first are compiled only for C of at most this size (bytes): the
+#: elastic problem on 24 intervals (58 MB of C; -O0 ~4 min) had run -O1 for 15 min CPU with
+#: 13 GB of memory, unfinished, when it was stopped; the reference's 27 MB take ~340 s and
+#: 4.3 GB (docs/benchmarks.md, "The grid, sixth round"). Larger NLPs keep their -O0 library.
+LATER_STAGE_MAX_BYTES = 32_000_000
 #: a lock older than this is stale (its compiler killed without cleaning up), s
 LOCK_STALE_S = 3600.0
 #: a failed compile is tried again after this, s
@@ -258,7 +263,8 @@ def _stale(lock: Path) -> bool:
 def compile_library(cc: str, c_file: str, target: str, lock: str, stages=None) -> str:
     """Compile ``c_file`` to ``target`` at each optimisation level of ``stages`` in turn (each
     through a temporary name in its directory, renamed into place: a run that starts meanwhile
-    loads the stage before), remove the C and the lock, prune the cache; "" or the reason why
+    loads the stage before; the stages after the first only for C of at most
+    ``LATER_STAGE_MAX_BYTES``), remove the C and the lock, prune the cache; "" or the reason why
     the first stage failed (also written to ``<target>.failed``; a later stage that fails
     leaves the library of the one before)."""
     target_p, c_p = Path(target), Path(c_file)
@@ -268,7 +274,10 @@ def compile_library(cc: str, c_file: str, target: str, lock: str, stages=None) -
     why = ""
     tmp = None
     try:
+        size = c_p.stat().st_size
         for k, level in enumerate(stages):
+            if k > 0 and size > LATER_STAGE_MAX_BYTES:
+                break
             fd, tmp = tempfile.mkstemp(dir=target_p.parent, prefix=PREFIX, suffix=".so.tmp")
             os.close(fd)
             try:
