@@ -238,3 +238,21 @@ def test_feasibility_first_gives_the_same_verdict_without_the_first_solve():
     assert a.converged and b.converged and a.stats["solved"] == "direct"
     assert b.stats["solved"] == "recovered", b.stats["solves"]
     assert abs(a.peak_height_m - b.peak_height_m) < 1e-5, (a.peak_height_m, b.peak_height_m)
+
+
+def test_finer_feasibility_phases_get_their_own_ipopt_options(monkeypatch):
+    """The feasibility phases on finer meshes (warm started from the coarser least-violation
+    vault) are solved with ``FINER_ELASTIC_OPTIONS`` (the monotone barrier from a small mu),
+    the first one with the ordinary options: capped at 2 iterations through that constant, the
+    8-interval phase stops there and the 4-interval one does not."""
+    import vaultopt.solve.optimise as opt
+
+    assert opt.FINER_ELASTIC_OPTIONS["mu_strategy"] == "monotone"
+    p = reference(limits={"M2_max": 40.0},
+                  optimisation={"mesh_intervals": 4, "verdict_max_mesh": 8})
+    monkeypatch.setattr(opt, "FINER_ELASTIC_OPTIONS", {"max_iter": 2})
+    r = optimise(p, diagnose=False)
+    phases = [s for s in r.stats["solves"] if s["what"].startswith("feasibility phase")]
+    assert [s["mesh_intervals"] for s in phases] == [4, 8], r.stats["solves"]
+    assert phases[0]["status"] == "Solve_Succeeded" and phases[0]["iterations"] > 2
+    assert phases[1]["status"] == "Maximum_Iterations_Exceeded" and phases[1]["iterations"] == 2

@@ -174,6 +174,17 @@ IPOPT_ORDERING = {"mumps_pivot_order": 6}
 #: (15 in the same iterations, "light" 104 -> 116), the 9 others the same verdicts and closest
 #: vaults in 24 % fewer iterations (5264 -> 4009); docs/benchmarks.md, "The grid, fifth round"
 FIRST_SOLVE_OPTIONS = {"expect_infeasible_problem": "yes"}
+#: Ipopt options of the feasibility phases on finer meshes, warm started from the coarser
+#: mesh's least-violation vault: the monotone barrier from mu = 1e-4, which keeps Ipopt near
+#: that start (the adaptive barrier took a step of norm 27 from it on B 2800 N m^2, L 4.6 m and
+#: ran into the ill-conditioned end of the pole's compressive branch: 58 iterations in 49 s on
+#: 48 intervals). Measured (docs/benchmarks.md, "The grid, sixth round"): the 11 x 8 grid
+#: 208 -> 159 s with the same verdict category at every point (one borderline point proven on
+#: 24 intervals that had stopped at the time limit) and the same valid heights; the 9 problems
+#: of bench/robustness.py without a valid vault: the same verdicts, meshes and least
+#: violations (to 2-3 digits), 4138 -> 3482 iterations. From mu = 1e-3 the light, slow
+#: athlete's 24-interval phase stalled instead (34 iterations in 52 s).
+FINER_ELASTIC_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-4}
 #: Ipopt statuses that mean a cap stopped the solve (not an answer about the problem)
 CAP_STATUSES = {"Maximum_Iterations_Exceeded": "iterations",
                 "Maximum_WallTime_Exceeded": "time", "Maximum_CpuTime_Exceeded": "time"}
@@ -269,7 +280,7 @@ class _Run:
             return _call(wf.simulate_problem, self.problem, **kw)
 
 
-def _elastic(run: _Run, mesh, guess):
+def _elastic(run: _Run, mesh, guess, options=None):
     """The elastic problem (every limit with a slack, least weighted violation;
     collocation.ELASTIC_WEIGHTS) on ``mesh`` from ``guess`` = (columns, torques, T); returns
     (transcription, solve output) or (transcription, None) if out of time."""
@@ -277,7 +288,8 @@ def _elastic(run: _Run, mesh, guess):
     if run.expired():
         return el, None
     w0 = _call(guess_from_trajectory, el, *guess)
-    return el, run.solve(el, w0, "feasibility phase (least violation of the limits)")
+    return el, run.solve(el, w0, "feasibility phase (least violation of the limits)",
+                         options=options)
 
 
 def _least_violation(el: Transcription, w) -> float:
@@ -356,7 +368,7 @@ def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool):
             info["stopped"] = "time limit"
             break
         prev = total
-        el, oe = _elastic(run, _finer(el), _warm(el, oe["w"]))
+        el, oe = _elastic(run, _finer(el), _warm(el, oe["w"]), FINER_ELASTIC_OPTIONS)
     el, oe = last
     trF = tr if el.N == tr.N else run.transcription(el.frac)
     w = _call(trF.pack, _call(el.unpack, oe["w"]))
