@@ -17,7 +17,7 @@
 #   results/reijne2016-pole-map          stiffness x length map for the reference athlete
 # The 1-D sweeps take 1-2 minutes. The map's grid is set by POLE_MAP_STIFFNESS and
 # POLE_MAP_LENGTH (START:STOP:N, as --vary takes it); the default is the 11 x 8 grid of
-# docs/sweeps.md, the shipped one (4-7 minutes on 2 cores: ~0.8 s per valid point, 3-65 s per
+# docs/sweeps.md, the shipped one (~3 minutes on 2 cores: ~1 s per valid point, 2-30 s per
 # point without a valid vault); the shipped map's grid is in results/reijne2016-pole-map/sweep.json. SWEEP_WORKERS sets the
 # worker processes (default: the cores). SWEEP_RESUME=1 keeps the finished points of a sweep
 # directory of the same grid (docs/sweeps.md, "Resume"; without it every sweep starts over).
