@@ -154,6 +154,11 @@ def test_window_and_free_problem():
     assert not wants_pole_choice(p, Result(True, verified=True))
     assert wants_pole_choice(p, Result(True, verified=False))       # a valid but unverified
     assert not wants_pole_choice(p, Result(cap="time"))              # a capped run: no second
+    # ... unless the cap only cut the least-work diagnosis after a conclusive verdict
+    proven = dict(stopped="no longer shrinking", meshes=[12, 24])
+    assert wants_pole_choice(p, Result(cap="time", solved="infeasible", verdict=proven))
+    assert not wants_pole_choice(p, Result(cap="time", solved="infeasible",
+                                           verdict=dict(proven, stopped="time limit")))
 
 
 # ------------------------------------------------- the whole command on a pole that fails

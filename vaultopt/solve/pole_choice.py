@@ -42,11 +42,16 @@ EDGE = 0.01
 
 def wants_pole_choice(problem: Problem, res: OptimiseResult) -> bool:
     """True when ``res`` is no verified valid vault, the pole was not already free and no cap
-    (time limit, iterations) stopped the run: a capped run is not followed by a second one."""
+    (time limit, iterations) stopped the run before its verdict: a capped run is not followed
+    by a second one. A cap that only cut the least-work diagnosis after a conclusive verdict
+    ("no vault meets every limit") does not count: measured on B = 3200 N m², whose verdict
+    took 12 and 24 intervals and whose diagnosis then ran into the 60 s limit, so that no pole
+    was suggested where the suggestion is what the coach needs."""
     free = problem.optimisation.free
     if "stiffness" in free and "length" in free:
         return False
-    if res.stats.get("cap"):
+    verdict = res.stats.get("verdict") or {}
+    if res.stats.get("cap") and verdict.get("stopped") != "no longer shrinking":
         return False
     return not (res.valid and res.stats.get("verified"))
 
