@@ -17,9 +17,9 @@ k - 1; it is submitted once its parents are finished, with their optima as start
 parents first, in axis order), then the problem's own guess, which away from the seed goes
 straight to the verdict's feasibility phase (``optimise``'s ``feasibility_first``: the walk
 reaches it only when no parent's optimum was there or those starts failed). A point that fails
-from one start is tried from the next before it is reported as infeasible. The starts of a point depend only
-on the grid, never on which worker finished first, so a sweep gives the same table on one worker
-or many, and when resumed.
+from one start is tried from the next before it is reported as infeasible. The starts of a
+point depend only on the grid, never on which worker finished first, so a sweep gives the same
+table on one worker or many, and when resumed.
 
 The engines (no scheduler of our own): ``workers`` local processes through
 :class:`concurrent.futures.ProcessPoolExecutor` (forkserver, else spawn; one BLAS/OpenMP thread
