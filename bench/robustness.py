@@ -44,7 +44,7 @@ import _common as C
 from bench_optimise import plausibility
 
 from vaultopt.solve import workflows as wf
-from vaultopt.solve.optimise import optimise
+from vaultopt.solve.optimise import conclusive, optimise
 from vaultopt.problem import load_problem, problem_from_dict
 
 #: (name, quick?, changes): changes = dict(mass_arms=f, mass_body=f, speed=m/s, angle=rad shift,
@@ -133,7 +133,7 @@ def verdict_fields(res) -> dict:
     if res.converged:
         kind = "solved"
     elif solved == "infeasible":
-        kind = "infeasible" if v.get("stopped") == "no longer shrinking" else "undecided"
+        kind = "infeasible" if conclusive(v) else "undecided"
     else:
         kind = f"failed ({st.get('cap') or st['status']})"
     lv = v.get("least_violation", [])

@@ -29,6 +29,7 @@ from vaultopt.reporting.figures import COLORS, figure_files, new_figure, styled
 from vaultopt.results.store import dumps_json
 from vaultopt.results.sweep_store import SweepStore
 from vaultopt.solve import sweep as sw
+from vaultopt.solve.optimise import PROVEN_WORDS
 
 #: within this of the best height (m), a point is "within 5 cm of the best"
 NEAR_BEST_M = 0.05
@@ -57,7 +58,7 @@ def reason_of(row) -> str:
     words = missed.split(";")[0].split(":")[0].strip()
     if row["converged"] and row.get("verified") is False and row["outcome"] == "valid":
         return "not verified by the re-simulation"
-    if missed.startswith(_PROVEN) and _MISSES in missed:
+    if missed.startswith(PROVEN_WORDS) and _MISSES in missed:
         # the verdict's own words say only that there is none (the closest vault re-simulates
         # as a valid vault, so there are no outcome words): the limit it misses first
         # ("... misses; body angle at release (inverted) 2.29 rad < 2.4 rad at t = 0.849 s")
@@ -68,8 +69,6 @@ def reason_of(row) -> str:
     return words or row["outcome"]
 
 
-#: a re-optimised row's ``missed`` when the verdict is conclusive (``optimise``'s message)
-_PROVEN = "no valid vault: no vault meets every limit"
 #: where the closest vault's missed limits start in a re-optimised row's ``missed``
 #: (``optimise``'s message)
 _MISSES = "misses; "

@@ -16,8 +16,9 @@ nice 10, no terminal, stdout/stderr on /dev/null), which waits for that run to e
 a pipe the run holds, closes; at most ``PARENT_WAIT_S``), so that it never slows the run, then
 compiles at each level of ``STAGES`` (-O0, then -O1, the latter only for C of at most
 ``LATER_STAGE_MAX_BYTES``) to a temporary name and renames the library into place, so that a
-later run finds the -O0 one within a minute or two and the faster -O1 one after that. One lock file per cache directory (``lock_path``, its process id inside; a
-stale one -- its process gone, or older than ``LOCK_STALE_S`` -- is replaced) keeps two runs
+later run finds the -O0 one within a minute or two and the faster -O1 one after that. One lock
+file per cache directory (``lock_path``, its process id inside; a stale one -- its process
+gone, or older than ``LOCK_STALE_S`` -- is replaced) keeps two runs
 from compiling at once (the same structure, or two, each needing ~3 GB); a run that finds it
 taken compiles nothing, a later one will. A failed compile leaves a ``.failed`` file with gcc's
 last words: runs of that structure say so in ``solver.log`` and do not try again for

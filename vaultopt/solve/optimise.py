@@ -185,6 +185,10 @@ FIRST_SOLVE_OPTIONS = {"expect_infeasible_problem": "yes"}
 #: violations (to 2-3 digits), 4138 -> 3482 iterations. From mu = 1e-3 the light, slow
 #: athlete's 24-interval phase stalled instead (34 iterations in 52 s).
 FINER_ELASTIC_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-4}
+#: why a verdict's search stopped when it is conclusive (``info["stopped"]``)
+NOT_SHRINKING = "no longer shrinking"
+#: how a result's message begins when no vault meets every limit (a conclusive verdict)
+PROVEN_WORDS = "no valid vault: no vault meets every limit"
 #: Ipopt statuses that mean a cap stopped the solve (not an answer about the problem)
 CAP_STATUSES = {"Maximum_Iterations_Exceeded": "iterations",
                 "Maximum_WallTime_Exceeded": "time", "Maximum_CpuTime_Exceeded": "time"}
@@ -359,7 +363,7 @@ def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool):
         log.info(f"mesh {el.N} intervals: least violation {total:.3g} ("
                  + "; ".join(info["misses"]) + ")")
         if prev is not None and total > SHRINK * prev:
-            info["stopped"] = "no longer shrinking"
+            info["stopped"] = NOT_SHRINKING
             break
         if 2 * el.N > o.verdict_max_mesh:
             info["stopped"] = f"mesh cap ({o.verdict_max_mesh} intervals)"
@@ -540,9 +544,10 @@ def _mesh_words(info: dict) -> str:
             "intervals")
 
 
-def _conclusive(info: dict) -> bool:
-    """An infeasible verdict is conclusive when the least violation stopped shrinking."""
-    return info["stopped"] == "no longer shrinking"
+def conclusive(info: dict | None) -> bool:
+    """An infeasible verdict (``result.stats["verdict"]``) is conclusive when the least
+    violation stopped shrinking with a finer mesh."""
+    return bool(info) and info.get("stopped") == NOT_SHRINKING
 
 
 def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_limit=None,
@@ -665,8 +670,8 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
                  "iterations": f"the iteration limit of {run.max_iter} per solve"}
     msg = []
     if how == "infeasible":
-        if _conclusive(verdict):
-            msg.append(f"no valid vault: no vault meets every limit ({_mesh_words(verdict)}: "
+        if conclusive(verdict):
+            msg.append(f"{PROVEN_WORDS} ({_mesh_words(verdict)}: "
                        "no longer shrinking with a finer mesh)")
         else:
             stop = verdict["stopped"]

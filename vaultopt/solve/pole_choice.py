@@ -26,7 +26,7 @@ import time
 from vaultopt.model.pole_catalogue import stiffness_flex
 from vaultopt.problem.parse import problem_from_dict
 from vaultopt.problem.types import Problem
-from vaultopt.solve.optimise import OptimiseResult, optimise
+from vaultopt.solve.optimise import OptimiseResult, conclusive, optimise
 
 log = logging.getLogger(__name__)
 
@@ -50,8 +50,7 @@ def wants_pole_choice(problem: Problem, res: OptimiseResult) -> bool:
     free = problem.optimisation.free
     if "stiffness" in free and "length" in free:
         return False
-    verdict = res.stats.get("verdict") or {}
-    if res.stats.get("cap") and verdict.get("stopped") != "no longer shrinking":
+    if res.stats.get("cap") and not conclusive(res.stats.get("verdict")):
         return False
     return not (res.valid and res.stats.get("verified"))
 
