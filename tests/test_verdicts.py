@@ -66,10 +66,33 @@ def test_least_work_diagnosis_gives_the_threshold():
     assert 0.125 < lw["fraction"] < 0.2, lw
     assert "a valid vault needs at least" in r.message and "the limit is 12 %" in r.message
     assert "not proven infeasible" in r.message      # the mesh cap stopped a shrinking search
+    # ... and the terminal's headline does not claim that no vault exists
+    from vaultopt.cli.optimise import summary_lines
+    head = summary_lines(p, r)[0]
+    assert head.startswith("NO VALID VAULT (none found, NOT PROVEN") and "finest mesh" in head, \
+        head
+    assert "no vault meets every limit" not in head
     above = reference(optimisation={"mesh_intervals": 6, "max_refinements": 0},
                       limits={"work_fraction_max": lw["fraction"] + 0.005})
     ok = optimise(above)
     assert ok.converged, ok.message
+
+
+def test_headline_says_no_vault_exists_only_for_a_conclusive_verdict():
+    """"no vault meets every limit" in the terminal's headline only when the least violation
+    stopped shrinking; a search stopped by the time limit or the mesh cap says NOT PROVEN and
+    why (it said "no vault meets every limit" for both before)."""
+    from vaultopt.cli.optimise import infeasible_words
+    from vaultopt.solve.optimise import NOT_SHRINKING
+
+    assert infeasible_words(dict(verdict=dict(stopped=NOT_SHRINKING))) == \
+        "no vault meets every limit"
+    timed = infeasible_words(dict(verdict=dict(stopped="time limit"), time_limit_s=60.0))
+    assert timed == ("none found, NOT PROVEN that none exists: stopped by the time limit "
+                     "of 60 s"), timed
+    capped = infeasible_words(dict(verdict=dict(stopped="mesh cap (48 intervals)")))
+    assert "NOT PROVEN" in capped and "verdict_max_mesh" in capped, capped
+    assert "meets every limit" not in infeasible_words(dict(verdict=None))
 
 
 def test_too_stiff_pole_stops_at_the_time_limit_without_raw_lines(tmp_path):

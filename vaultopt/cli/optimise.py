@@ -12,7 +12,7 @@ from vaultopt.reporting.text import clearance_words
 from vaultopt.results.store import check_out_dir
 from vaultopt.reporting.text import plant_words
 from vaultopt.results.writing import init_from_result, plant_dict, write_optimisation
-from vaultopt.solve.optimise import optimise
+from vaultopt.solve.optimise import conclusive, optimise
 from vaultopt.solve.robust import optimise_robust, outcome_words
 from vaultopt.solve.pole_choice import suggest_pole, wants_pole_choice
 from vaultopt.solve.simulate import OUTCOMES
@@ -69,6 +69,20 @@ def cmd_optimise(a) -> int:
     return 0 if res.converged else 1
 
 
+def infeasible_words(stats: dict) -> str:
+    """The headline's words for an infeasible verdict: "no vault meets every limit" only when
+    the verdict is conclusive (``optimise.conclusive``); otherwise that none was found and what
+    stopped the search before it was proven."""
+    v = stats.get("verdict")
+    if conclusive(v):
+        return "no vault meets every limit"
+    stop = (v or {}).get("stopped", "")
+    why = (f"stopped by the time limit of {stats['time_limit_s']:g} s" if stop == "time limit"
+           else "stopped at the finest mesh allowed (optimisation.verdict_max_mesh)"
+           if stop.startswith("mesh cap") else f"stopped: {stop}" if stop else "")
+    return "none found, NOT PROVEN that none exists" + (f": {why}" if why else "")
+
+
 def summary_lines(prob, res) -> list:
     """What the terminal says about a result. A height is headlined only for a valid vault
     (every limit met, the re-simulation a valid vault); otherwise "NO VALID VAULT" and the
@@ -87,7 +101,7 @@ def summary_lines(prob, res) -> list:
     else:
         cap = st.get("cap")
         if st.get("solved") == "infeasible":
-            why = "no vault meets every limit"
+            why = infeasible_words(st)
         elif cap == "time":
             why = f"time limit of {st['time_limit_s']:g} s reached before a verdict"
         elif cap == "iterations":
