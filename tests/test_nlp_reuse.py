@@ -159,13 +159,46 @@ def test_deadline_stops_a_reused_solver():
     assert len(tr._solvers) == 1              # the same solver both times
 
 
-def test_refined_meshes_are_not_kept():
-    """A non-uniform (refined) mesh is built for one vault and not kept in memory."""
+def test_a_refined_mesh_reuses_the_nlp_of_its_interval_count():
+    """The mesh's interval fractions are parameters: a refined (non-uniform) mesh of N
+    intervals reuses the NLP built for N uniform intervals, and is the NLP built for it: the
+    same bounds and constraint values, its interval lengths T times its fractions, its
+    collocation points and the blocks' times on its own mesh (checked against the times
+    computed here from the Radau points), and the same optimum from the same start."""
     STRUCTURES.clear()
-    spec = _spec(tiny(), mesh=[0.2, 0.3, 0.5])
-    Transcription(spec)
-    assert Transcription(spec).nlp_source == "built"
-    assert not STRUCTURES.items
+    p = tiny()
+    frac = np.array([0.2, 0.3, 0.5])
+    Transcription(_spec(p))
+    n = STRUCTURES.builds
+    reused = Transcription(_spec(p, mesh=frac))
+    assert reused.nlp_source == "memory" and STRUCTURES.builds == n
+    fresh = Transcription(_spec(p, mesh=frac), reuse=False)
+    for name in ("p", "lbw", "ubw", "lbg", "ubg", "_scale_w", "frac", "mesh_t", "t_col"):
+        np.testing.assert_array_equal(getattr(reused, name), getattr(fresh, name), name)
+    mesh_t = np.array([0.0, 0.2, 0.5, 1.0])
+    np.testing.assert_allclose(reused.mesh_t, mesh_t, rtol=0, atol=1e-15)
+    t_col = np.concatenate([mesh_t[i] + reused.tau[1:] * frac[i] for i in range(3)])
+    np.testing.assert_allclose(reused.t_col, t_col, rtol=0, atol=1e-15)
+    blocks = {b.name: b for b in reused._blocks}
+    nx = reused.m.nx
+    np.testing.assert_allclose(blocks["continuity"].times, np.repeat(mesh_t[1:], nx),
+                               atol=1e-15)
+    np.testing.assert_allclose(blocks["dynamics"].times, np.repeat(t_col, 2 * reused.m.nq),
+                               atol=1e-15)
+    w = _guess(reused, p)
+    g = np.asarray(reused.g_f(w)).ravel()
+    mesh = blocks["mesh"]
+    np.testing.assert_allclose(g[mesh.start:mesh.start + mesh.size], 0.0, atol=1e-12)
+    x = reused.unpack(w)
+    np.testing.assert_allclose(x["H"], x["T"][0] * frac, rtol=1e-12)
+    np.testing.assert_allclose(g, np.asarray(fresh.g_f(w)).ravel(), rtol=1e-12, atol=1e-12)
+    a = reused.solve(w, max_iter=500, tol=p.optimisation.tol)
+    b = fresh.solve(w, max_iter=500, tol=p.optimisation.tol)
+    assert a["success"] and b["success"]
+    assert (a["iterations"], a["f"]) == (b["iterations"], b["f"])
+    # the uniform NLP it reuses is left as it was bound
+    uni = Transcription(_spec(p))
+    np.testing.assert_allclose(uni.mesh_t, np.linspace(0.0, 1.0, 4), atol=1e-15)
 
 
 def test_every_limit_is_a_parameter_or_structure(monkeypatch):

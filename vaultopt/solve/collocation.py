@@ -154,14 +154,17 @@ def parameter_values(spec: Spec) -> dict:
     They enter the expressions (the pole's B, L and 1/EA, the take-off state and its speed and
     angle, the Hill limit, the work limit, the bar position), the bounds of the constraints and
     of the variables (every other limit, the bounds of the free designs and of T) and the
-    variables' scales (B, L, speed, torques). Changing any of them changes no shape: the same
-    built NLP (``structure_key``) solves every problem that differs only here. Everything else
-    of the spec (the athlete, the mesh, the degree and scheme, the objective, which designs are
-    free, ``elastic``, ``least_work``, and any field not listed here) is structure.
+    variables' scales (B, L, speed, torques), and the mesh's interval fractions (``mesh``: a
+    refined mesh of N intervals reuses the NLP of any other mesh of N intervals). Changing any
+    of them changes no shape: the same built NLP (``structure_key``) solves every problem that
+    differs only here. Everything else of the spec (the athlete, the number of mesh intervals,
+    the degree and scheme, the objective, which designs are free, ``elastic``, ``least_work``,
+    and any field not listed here) is structure.
     """
     m, lim, o = spec.model, spec.limits, spec.opt
     nq, nu = m.nq, m.nu
     x0 = np.asarray(spec.x0, float)
+    mesh = mesh_fractions(spec)
     speed0, angle0 = (float(v) for v in speed_angle(x0[nq], x0[nq + 1]))
     th = [lim.theta_range(j) for j in range(nu - 1)]
     return dict(
@@ -181,13 +184,23 @@ def parameter_values(spec: Spec) -> dict:
         release_pole_angle_max=lim.release_pole_angle_max,
         release_phi_max=lim.release_phi_max, release_body_min=lim.release_body_min,
         bar_x_min=lim.bar_x_min, bar_x_max=lim.bar_x_max,
-        work_fraction_max=lim.work_fraction_max)
+        work_fraction_max=lim.work_fraction_max, mesh=mesh)
+
+
+def mesh_fractions(spec: Spec) -> np.ndarray:
+    """The mesh's interval lengths as fractions of T (summing to 1; uniform when ``spec.mesh``
+    is None)."""
+    if spec.mesh is None:
+        n = spec.opt.mesh_intervals
+        return np.full(n, 1.0 / n)
+    fr = np.asarray(spec.mesh, float)
+    return fr / fr.sum()
 
 
 #: fields of the spec, its Limits and its Optimisation that reach the NLP only through
 #: ``parameter_values`` (or not at all: the solver settings): not part of its structure
 PARAMETER_FIELDS = {
-    "spec": {"stiffness", "length", "inv_axial", "x0", "release_chord_ratio"},
+    "spec": {"stiffness", "length", "inv_axial", "x0", "release_chord_ratio", "mesh"},
     # named one by one: a Limits field added later is structure until it is made a parameter
     "limits": {"M_max", "dM_max", "M_omega0", "omega_max", "theta_min", "theta_max",
                "beta_min", "beta_max", "pole_moment_max", "pole_force_max", "Rn_min",
@@ -217,22 +230,17 @@ def _canonical(v) -> str:
 
 def structure_key(spec: Spec) -> str:
     """What fixes the NLP's shape (and every number not in ``parameter_values``): the athlete,
-    the mesh (a uniform mesh as its interval count), degree, scheme, objective, the free
+    the number of mesh intervals (their lengths are parameters), degree, scheme, objective, the free
     designs, the elastic and least-work flags, whether the pole is extensible, and every field of the spec, its limits and its
     optimisation settings that ``PARAMETER_FIELDS`` does not name -- so a field added later is
     structure until it is made a parameter. Two specs with the same key share one built NLP."""
     o = spec.opt
-    mesh = spec.mesh
-    if mesh is not None:
-        fr = np.asarray(mesh, float)
-        fr = fr / fr.sum()
-        mesh = len(fr) if _uniform(fr) else fr
-    parts = [f"mesh={_canonical(o.mesh_intervals if mesh is None else mesh)}",
+    parts = [f"mesh={o.mesh_intervals if spec.mesh is None else len(spec.mesh)}",
              f"axial={bool(spec.inv_axial)}",
              # a given bar x is a parameter, a free one (bar_clearance) a variable
              f"bar_x_given={o.bar_x is not None}"]
     for f in fields(spec):
-        if f.name in PARAMETER_FIELDS["spec"] or f.name == "mesh":
+        if f.name in PARAMETER_FIELDS["spec"]:
             continue
         v = getattr(spec, f.name)
         if f.name in ("limits", "opt"):
@@ -243,9 +251,9 @@ def structure_key(spec: Spec) -> str:
 
 
 class _Structures:
-    """Built NLPs of this process by ``structure_key`` (least recently used dropped first; only
-    uniform meshes: ~90 MB each at 12 intervals), and how many were built (``builds``: the
-    sweep's test counts them)."""
+    """Built NLPs of this process by ``structure_key`` (least recently used dropped first;
+    ~90 MB each at 12 intervals; a refined mesh shares the NLP of its interval count), and how
+    many were built (``builds``: the sweep's test counts them)."""
 
     SIZE = 6
 
@@ -368,9 +376,7 @@ class Transcription:
             self.cache_note = ""
             self._structure(spec)
             STRUCTURES.builds += 1
-            if _uniform(self.frac):
-                # a refined (non-uniform) mesh is particular to one vault: not kept
-                STRUCTURES.put(key, self)
+            STRUCTURES.put(key, self)
             self.nlp_source = "built"
         else:
             self.__dict__.update(built.__dict__)   # the built NLP, shared (never mutated)
@@ -386,8 +392,10 @@ class Transcription:
         o = spec.opt
         N = o.mesh_intervals if spec.mesh is None else len(spec.mesh)
         self.N, self.d = N, o.degree
-        self.frac = (np.full(N, 1.0 / N) if spec.mesh is None else np.asarray(spec.mesh, float))
-        self.frac = self.frac / self.frac.sum()
+        # the structure is built on the uniform mesh: the interval fractions enter the NLP as
+        # the parameter P["mesh"]; the times of the blocks (fractions of T) are those of the
+        # uniform mesh, mapped onto the spec's mesh by _bind
+        self.frac = np.full(N, 1.0 / N)
         self.tau, self.C, self.D, self.Bq = collocation_matrices(self.d, o.scheme)
         self.mesh_t = np.concatenate([[0.0], np.cumsum(self.frac)])
         self._vars, self._blocks, self._g, self._lbg, self._ubg = [], [], [], [], []
@@ -425,10 +433,27 @@ class Transcription:
         lbw, ubw, scw, lbg, ubg = (np.asarray(x, float).ravel() for x in self._numbers_f(self.p))
         self.lbw, self.ubw, self._scale_w, self.lbg, self.ubg = lbw, ubw, scw, lbg, ubg
         self.Mmax = np.array(spec.limits.M_max[:self.m.nu], float)
+        # the spec's mesh: its points and the blocks' times on it
+        self.frac = pv["mesh"]
+        self.mesh_t = np.concatenate([[0.0], np.cumsum(self.frac)])
+        self.mesh_t[-1] = 1.0
+        on_mesh = self._on_mesh
+        self.t_col = on_mesh(self._t_col0)
         self._blocks = [replace(b, lb=lbg[b.start:b.start + b.size] * b.scale,
                                 ub=ubg[b.start:b.start + b.size] * b.scale,
+                                times=on_mesh(b.times),
                                 words=b.words(spec) if callable(b.words) else b.words)
                         for b in self._blocks0]
+
+    def _on_mesh(self, t_uniform):
+        """Times (fractions of T) of the uniform mesh the structure was built on, on this
+        spec's mesh: a point at fraction tau of interval i stays there (piecewise linear in the
+        interval index; nan stays nan)."""
+        N = self.N
+        t = np.asarray(t_uniform, float)
+        if _uniform(self.frac):
+            return t
+        return np.interp(t * N, np.arange(N + 1), self.mesh_t)
 
     @staticmethod
     def _sp(a):
@@ -504,7 +529,8 @@ class Transcription:
         v["T"] = self._var("T", (1,), P["T_min"], P["T_max"], 1.0)[0]
         # interval lengths as variables tied to T: keeps T out of every collocation equation
         # (a dense Jacobian column that made derivative generation slow)
-        fr = ca.DM(self.frac)
+        # (scaled by the uniform mesh's fractions: the same NLP for every mesh of N intervals)
+        fr = P["mesh"]
         if self.spec.interval_bounds is None:
             v["H"] = self._var("H", (N,), P["T_min"] * fr, P["T_max"] * fr, self.frac)
         else:   # robust scenarios: lengths tied to the shared torque knots (solve/robust.py;
@@ -618,7 +644,7 @@ class Transcription:
                 tc_all[c] = self.mesh_t[i] + self.tau[j] * self.frac[i]
             for k in range(1, d + 1):
                 Dm[i * d + k - 1, i] = self.D[k]
-        self.t_col = tc_all
+        self.t_col = self._t_col0 = tc_all
         XM, XC = v["Xm"].T, v["Xc"].T            # (nx, N+1), (nx, nc)
         ZM, ZC, UM = v["Zm"].T, v["Zc"].T, v["U"].T
         WM, WC = v["Wm"].T, v["Wc"].T
@@ -628,7 +654,7 @@ class Transcription:
             Sel[i, i * d:(i + 1) * d] = 1.0
         H, par = v["H"], v["par"]
         if self.spec.interval_bounds is None:
-            self._con("mesh", H - v["T"] * ca.DM(self.frac), 0.0, 0.0, 1.0, "s",
+            self._con("mesh", H - v["T"] * self.P["mesh"], 0.0, 0.0, 1.0, "s",
                       self.mesh_t[:-1], "interval length")
         else:   # robust scenarios: the caller ties the lengths to the torque knots
             self._con("mesh", ca.sum1(H) - v["T"], 0.0, 0.0, 1.0, "s", 1.0,
