@@ -12,7 +12,7 @@ from vaultopt.problem.keys import set_keys
 from vaultopt.solve import sweep as sw
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.collocation import STRUCTURES, Transcription, structure_key
-from vaultopt.solve.optimise import _Run, _spec, guess_from_trajectory, optimise
+from vaultopt.solve.optimise import _spec, guess_from_trajectory, optimise
 
 from test_optimise import REF
 

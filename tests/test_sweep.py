@@ -307,6 +307,109 @@ def test_resume_recomputes_only_the_missing_points(swept, tmp_path):
         before[(2650.0, "reoptimised")]["peak_height_m"], abs=1e-6)
 
 
+def _lowered(src, dst, value=2525.0, by=0.05):
+    """A copy of a sweep directory with one re-optimised row's height lowered by ``by`` m (a
+    poorer local optimum, as the walk can leave one); returns its rows before."""
+    shutil.copytree(src, dst)
+    keys = ["pole.stiffness"]
+    rows = read_rows(dst / "sweep.csv", keys)
+    for r in rows:
+        if r["pole.stiffness"] == value and r["technique"] == "reoptimised":
+            r["peak_height_m"] -= by
+    from vaultopt.results.sweep_store import rows_csv
+    (dst / "sweep.csv").write_text(rows_csv(keys, rows))
+    return {(r["pole.stiffness"], r["technique"]): r for r in rows}
+
+
+def test_dips_are_found_by_the_mean_of_the_two_neighbours_along_an_axis():
+    """dips(): a valid point more than DIP_M (1 cm) below the mean of its two valid neighbours
+    along an axis, with the higher neighbour that is not its start nor tried; no test along an
+    axis with an invalid or missing neighbour; a natural slope is no dip."""
+    g = sw.Grid(sw.as_axes({"pole.stiffness": [1.0, 2.0, 3.0, 4.0, 5.0],
+                            "pole.length": [4.4, 4.5]}))
+
+    def row(h, start="", ok=True):
+        return dict(technique="reoptimised", converged=ok, verified=ok,
+                    outcome="valid" if ok else "thrown_back", peak_height_m=h, start=start)
+
+    # stiffness rows: a slope (6.50 -> 6.58, no dip), then a dip at index 2 of the second column
+    h0 = [6.50, 6.52, 6.54, 6.56, 6.58]
+    h1 = [6.50, 6.52, 6.40, 6.55, 6.56]
+    rows = {("reoptimised", (i, 0)): row(h) for i, h in enumerate(h0)}
+    rows.update({("reoptimised", (i, 1)): row(h) for i, h in enumerate(h1)})
+    rows[("reoptimised", (2, 1))]["start"] = g.label((3, 1))
+    # along length, (2, 1) is 14 cm below (2, 0), but an axis of two points has no mean; its
+    # start (3, 1) is the highest stiffness neighbour: the other one is taken
+    assert sw.dips(g, rows) == {(2, 1): (1, 1)}
+    assert sw.dips(g, rows, tried={((2, 1), (1, 1))}) == {}
+    rows[("reoptimised", (2, 1))]["start"] = ""
+    assert sw.dips(g, rows) == {(2, 1): (3, 1)}
+    # an invalid neighbour: no mean along that axis
+    rows[("reoptimised", (1, 1))] = row(6.3, ok=False)
+    assert sw.dips(g, rows) == {}
+    # within 1 cm of the mean: no dip
+    rows[("reoptimised", (1, 1))] = row(6.52)
+    rows[("reoptimised", (2, 1))]["peak_height_m"] = 6.53
+    assert sw.dips(g, rows) == {}
+
+
+def test_second_pass_solves_a_dip_again_from_its_higher_neighbour(swept, tmp_path):
+    """A point 5 cm below its neighbours (the middle one of the swept three, lowered in
+    sweep.csv) is solved again from the higher neighbour when the sweep is resumed: the higher
+    vault replaces it (row, start label and result directory), the time and attempts of both
+    solves in its row, the progress line says so; the other points are kept."""
+    src, r, _ = swept
+    assert r.returncode == 0
+    out = tmp_path / "dip"
+    before = _lowered(src, out)
+    low = before[(2525.0, "reoptimised")]
+    assert sw.dips(sw.Grid(sw.as_axes({"pole.stiffness": [2400.0, 2525.0, 2650.0]})),
+                   {("reoptimised", (i,)): before[(v, "reoptimised")]
+                    for i, v in enumerate((2400.0, 2525.0, 2650.0))}) == {(1,): (2,)}
+    r2 = cli("sweep", REF, "--vary", "pole.stiffness=2400:2650:3", "--workers", 1, "--out", out)
+    assert r2.returncode == 0, r2.stderr
+    assert "second pass: " in r2.stderr and "from pole.stiffness=2650" in r2.stderr, r2.stderr
+    after = {(r["pole.stiffness"], r["technique"]): r
+             for r in read_rows(out / "sweep.csv", ["pole.stiffness"])}
+    mid = after[(2525.0, "reoptimised")]
+    assert mid["start"] == "pole.stiffness=2650" + sw.SECOND_PASS
+    assert sw.feasible(mid) and mid["peak_height_m"] > low["peak_height_m"] + 0.04
+    assert mid["wall_s"] > low["wall_s"] and mid["attempts"] == low["attempts"] + 1
+    sol = json.loads((out / mid["result_dir"] / "solution.json").read_text())
+    assert sol["resimulated_peak_height_m"] == pytest.approx(mid["peak_height_m"], abs=1e-9)
+    for k, row in after.items():
+        if k != (2525.0, "reoptimised"):
+            assert row == before[k], k
+
+
+def test_second_pass_keeps_the_optimum_when_no_higher_vault_is_found(swept, tmp_path,
+                                                                    monkeypatch):
+    """When the second pass's solve finds no higher valid vault, the point keeps its row and
+    result directory; only its time and attempts grow. After DIP_ROUNDS rounds it stops: a
+    neighbour is tried once per point."""
+    src, r, _ = swept
+    assert r.returncode == 0
+    out = tmp_path / "kept"
+    before = _lowered(src, out)
+    calls = []
+
+    def failing(problem, technique, starts=(), idx=(), diagnose=False, own_guess_verdict=False):
+        calls.append([lab for lab, _ in starts])
+        return sw.PointResult(technique, tuple(idx), None, 0.25, start=starts[0][0],
+                              attempts=[dict(start=starts[0][0])], error="no vault")
+
+    monkeypatch.setattr(sw, "solve_point", failing)
+    t = rep.sweep(REF, {"pole.stiffness": "2400:2650:3"}, workers=0, out=out)
+    assert calls == [["pole.stiffness=2650" + sw.SECOND_PASS],
+                     ["pole.stiffness=2400" + sw.SECOND_PASS]], calls
+    mid = [r for r in t.of("reoptimised") if r["pole.stiffness"] == 2525.0][0]
+    low = before[(2525.0, "reoptimised")]
+    assert mid["peak_height_m"] == low["peak_height_m"] and mid["start"] == low["start"]
+    assert mid["result_dir"] == low["result_dir"]
+    assert mid["wall_s"] == pytest.approx(low["wall_s"] + 0.5)
+    assert mid["attempts"] == low["attempts"] + 2
+
+
 def test_out_dir_rules(swept, tmp_path, capsys):
     src, _, _ = swept
     from vaultopt.cli import main

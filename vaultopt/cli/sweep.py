@@ -93,9 +93,16 @@ def cmd_sweep(a) -> int:
             if n:
                 bar.write(f"resuming {out}: {n} of {total} points done", file=sys.stderr)
             return
-        if row is not None:
-            keys = [ax.key for ax in axes]
-            vals = ", ".join(f"{k}={row[k]:g}" for k in keys)
+        if total != bar.total:      # the second pass adds its points
+            bar.total = total
+            bar.refresh()
+        if row is None:
+            return
+        keys = [ax.key for ax in axes]
+        vals = ", ".join(f"{k}={row[k]:g}" for k in keys)
+        if "second_pass" in row:
+            bar.write(f"  {vals}  second pass: {row['second_pass']}", file=sys.stderr)
+        else:
             h = row["peak_height_m"]
             state = "valid" if feasible(row) else reason_of(row)
             bar.write(f"  {vals}  {row['technique']:11s} {h:7.3f} m  {state}  "

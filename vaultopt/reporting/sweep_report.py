@@ -425,7 +425,7 @@ def sweep_json(table, base: Problem, extra=None) -> dict:
 # ============================================================================ the sweep directory
 def sweep_to_dir(base: Problem, vary, out, technique="both", workers=None, scheduler=None,
                  force=False, argv=None, progress=None, vector="svg",
-                 diagnose=sw.SWEEP_DIAGNOSE):
+                 diagnose=sw.SWEEP_DIAGNOSE, second_pass=True):
     """Run a sweep into the directory ``out`` (resumed if it holds the same sweep) and write
     sweep.csv, one result directory per point, sweep.json, summary.md and figures/.
 
@@ -449,7 +449,7 @@ def sweep_to_dir(base: Problem, vary, out, technique="both", workers=None, sched
     try:
         table = sw.run(base, grid, technique=technique, done=store.done(),
                        on_result=store.on_result, progress=progress, engine=engine,
-                       diagnose=diagnose)
+                       diagnose=diagnose, second_pass=second_pass)
     except BaseException:
         part = sw.SweepTable(axes=grid.axes, rows=store.all_rows(techs), techniques=techs,
                              complete=False)
@@ -467,7 +467,7 @@ def sweep_to_dir(base: Problem, vary, out, technique="both", workers=None, sched
 
 def sweep(problem, vary, technique: str = "both", workers: int | None = None, scheduler=None,
           out=None, force: bool = False, progress=None,
-          diagnose: bool = sw.SWEEP_DIAGNOSE) -> sw.SweepTable:
+          diagnose: bool = sw.SWEEP_DIAGNOSE, second_pass: bool = True) -> sw.SweepTable:
     """Vary problem keys over a grid; the technique re-optimised at every point and/or kept.
 
     Parameters
@@ -494,6 +494,9 @@ def sweep(problem, vary, technique: str = "both", workers: int | None = None, sc
     diagnose : bool
         The least-work diagnosis of ``optimise`` for the points without a valid vault (off by
         default: it explains a verdict and doubles its time; ``solve.sweep.SWEEP_DIAGNOSE``).
+    second_pass : bool
+        Solve again, from their higher neighbours, the points more than 1 cm below their
+        neighbours (``solve.sweep``, "The second pass").
 
     Returns
     -------
@@ -504,7 +507,7 @@ def sweep(problem, vary, technique: str = "both", workers: int | None = None, sc
         problem = load_problem(problem)
     if out is None:
         return sw.run(problem, vary, technique=technique, workers=workers, scheduler=scheduler,
-                      progress=progress, diagnose=diagnose)
+                      progress=progress, diagnose=diagnose, second_pass=second_pass)
     return sweep_to_dir(problem, vary, out, technique=technique, workers=workers,
                         scheduler=scheduler, force=force, progress=progress,
-                        diagnose=diagnose)[0]
+                        diagnose=diagnose, second_pass=second_pass)[0]

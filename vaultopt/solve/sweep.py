@@ -21,6 +21,15 @@ from one start is tried from the next before it is reported as infeasible. The s
 point depend only on the grid, never on which worker finished first, so a sweep gives the same
 table on one worker or many, and when resumed.
 
+The second pass. A walk from one neighbour can end in a poorer local optimum than the
+neighbours' (measured on the 11 x 8 pole map: B 2700 N m^2, L 4.8 m at 6.462 m between 6.536
+and 6.597 m). After the walk, a valid point more than ``DIP_M`` below the mean of its two
+neighbours along an axis (both valid) is solved again from the higher of them not yet tried;
+a valid, verified vault higher than the point's is kept (its row's ``start`` says "second
+pass"), else the point keeps its optimum; the time of either is added to the row. Up to
+``DIP_ROUNDS`` rounds, each from the heights the round before left (``second_pass=False``
+skips it).
+
 The engines (no scheduler of our own): ``workers`` local processes through
 :class:`concurrent.futures.ProcessPoolExecutor` (forkserver, else spawn; one BLAS/OpenMP thread
 each), ``scheduler=ADDRESS`` a Dask distributed cluster (``dask.distributed.Client``), or
@@ -73,6 +82,13 @@ OWN_GUESS = "problem's guess"
 #: d770f5c): 346 s of the 640 s its 40 such points spent in their last start, and it found a
 #: valid vault for none of them (nor for any of the 32 of the earlier grid, docs/benchmarks.md)
 SWEEP_DIAGNOSE = False
+#: m: a valid re-optimised point this far below the mean of its two valid neighbours along an
+#: axis is solved again from them (the second pass, module docstring)
+DIP_M = 0.01
+#: rounds of the second pass at most
+DIP_ROUNDS = 3
+#: how the start label of a point solved again in the second pass ends
+SECOND_PASS = " (second pass)"
 #: environment of local worker processes: one thread each (the cores are the workers)
 WORKER_ENV = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                                "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
@@ -656,7 +672,7 @@ class Done:
 def run(base: Problem, vary, technique: str = "both", workers: int | None = None,
         scheduler=None, done: Mapping | None = None, on_result: Callable | None = None,
         progress: Callable | None = None, engine=None,
-        diagnose: bool = SWEEP_DIAGNOSE) -> SweepTable:
+        diagnose: bool = SWEEP_DIAGNOSE, second_pass: bool = True) -> SweepTable:
     """Run a sweep; the rows in memory (``vaultopt.sweep`` and ``vaultopt sweep`` write them).
 
     Parameters
@@ -678,12 +694,15 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
         process, in order of completion): writes it; may return the row with ``result_dir``.
     progress : callable, optional
         ``progress(row, n_done, n_total)`` after every point (also once with ``row=None`` at the
-        start, ``n_done`` = the points already done).
+        start, ``n_done`` = the points already done, and with ``row=None`` when the second pass
+        adds to ``n_total``); a second-pass row carries ``second_pass``, its outcome in words.
     engine : optional
         An engine of :func:`open_engine` to use instead of ``workers`` / ``scheduler``; ``run``
         closes it.
     diagnose : bool
         The least-work diagnosis for the points without a valid vault (``solve_point``).
+    second_pass : bool
+        Solve the dips again from their higher neighbours (module docstring).
 
     Returns
     -------
@@ -774,12 +793,93 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
                          f"{row['peak_height_m']:.3f} m ({row['wall_s']:.1f} s)")
                 if progress:
                     progress(row, len(finished), total)
+        if second_pass and "reoptimised" in techs:
+            _second_pass(grid, rows, problems, eng, init_of, inits, on_result, progress,
+                         total)
         ok = True
     finally:
         if eng is not None:
             eng.close(cancel=not ok)
     return SweepTable(axes=grid.axes, rows=sort_rows(grid, rows.values()), techniques=techs,
                       complete=True)
+
+
+def dips(grid: Grid, rows: Mapping, tried=()) -> dict:
+    """The second pass's points: ``{idx: neighbour idx}`` for every valid re-optimised point
+    more than ``DIP_M`` below the mean of its two neighbours along an axis (both valid), with
+    the highest of those neighbours that is higher than the point, not the start the point
+    was solved from (the same start gives the same optimum) and not in ``tried`` (pairs
+    (idx, neighbour))."""
+    h = {idx: r["peak_height_m"] for (t, idx), r in rows.items()
+         if t == "reoptimised" and feasible(r)}
+    out = {}
+    for idx, hp in h.items():
+        start = rows[("reoptimised", idx)].get("start")
+        cands = set()
+        for ax in range(len(grid.shape)):
+            a, b = (idx[:ax] + (idx[ax] + step,) + idx[ax + 1:] for step in (-1, 1))
+            if a in h and b in h and hp < 0.5 * (h[a] + h[b]) - DIP_M:
+                cands |= {n for n in (a, b) if h[n] > hp and (idx, n) not in tried
+                          and grid.label(n) != start}
+        if cands:
+            out[idx] = max(sorted(cands), key=lambda n: h[n])
+    return out
+
+
+def _second_pass(grid, rows, problems, eng, init_of, inits, on_result, progress, total):
+    """The second pass of ``run`` (module docstring): rows updated in place."""
+    tried = set()
+    n_done = total
+    for _ in range(DIP_ROUNDS):
+        todo = {idx: nb for idx, nb in dips(grid, rows, tried).items()
+                if init_of(nb) is not None}
+        if not todo:
+            return
+        total += len(todo)
+        if progress:
+            progress(None, n_done, total)
+        log.info(f"second pass: {len(todo)} point(s) more than {DIP_M * 100:g} cm below their "
+                 "neighbours, solved again from the higher one")
+        pending = {}
+        for idx, nb in todo.items():
+            tried.add((idx, nb))
+            task = Task("reoptimised", idx, problems[idx].to_dict(), problems[idx].path,
+                        [(grid.label(nb) + SECOND_PASS, init_of(nb))])
+            pending[eng.submit(task)] = (idx, nb)
+        while pending:
+            fin, _ = eng.wait(set(pending))
+            for fut in fin:
+                idx, nb = pending.pop(fut)
+                try:
+                    pr = fut.result()
+                except Exception as exc:   # the point keeps its optimum
+                    pr = PointResult("reoptimised", idx, None, math.nan,
+                                     error=f"{type(exc).__name__}: {exc}")
+                old = rows[("reoptimised", idx)]
+                wall = pr.wall_s if math.isfinite(pr.wall_s) else 0.0
+                new = make_row(grid, pr, problems[idx]) if pr.result is not None else None
+                better = (new is not None and feasible(new)
+                          and new["peak_height_m"] > old["peak_height_m"] + 1e-4)
+                if better:
+                    new.update(wall_s=old["wall_s"] + wall,
+                               attempts=old["attempts"] + len(pr.attempts))
+                    words = (f"{old['peak_height_m']:.3f} -> {new['peak_height_m']:.3f} m "
+                             f"from {grid.label(nb)}")
+                    res = pr.result
+                    inits[idx] = (res.sim.columns, res.profile, float(res.T))
+                else:      # nothing new to write: the row's time and attempts only
+                    new = dict(old, wall_s=old["wall_s"] + wall,
+                               attempts=old["attempts"] + max(len(pr.attempts), 1))
+                    pr = PointResult("reoptimised", idx, None, wall)
+                    words = (f"no higher valid vault from {grid.label(nb)} (kept "
+                             f"{old['peak_height_m']:.3f} m)")
+                if on_result is not None:
+                    new = on_result(pr, problems[idx], new) or new
+                rows[("reoptimised", idx)] = new
+                n_done += 1
+                log.info(f"second pass, {grid.label(idx)}: {words}")
+                if progress:
+                    progress(dict(new, second_pass=words), n_done, total)
 
 
 def check_vary(base: Problem, vary) -> Grid:
