@@ -102,3 +102,16 @@ def test_every_command_has_help_with_an_example():
         assert r.returncode == 0 and "example:" in r.stdout, cmd
     r = run("--version")
     assert r.stdout.strip() == f"vaultopt {vaultopt.__version__}"
+
+
+def test_version_imports_no_command_module():
+    """``vaultopt --version`` builds no command's parser, so it loads no drawing module (it
+    imported every command's module, matplotlib included: 0.9 s); ``--help`` still lists all."""
+    code = ("import sys; from vaultopt.cli import main\n"
+            "try:\n    main(['--version'])\nexcept SystemExit:\n    pass\n"
+            "print('matplotlib' in sys.modules, 'vaultopt.cli.report' in sys.modules)")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines() == [f"vaultopt {vaultopt.__version__}", "False False"], r.stdout
+    r = run("--help")
+    assert r.returncode == 0 and "compare" in r.stdout and "sweep" in r.stdout

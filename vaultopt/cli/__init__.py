@@ -45,9 +45,11 @@ def command_module(command: str):
     return importlib.import_module(f"vaultopt.cli.{COMMANDS[command]}")
 
 
-def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+def build_parser(command: str | None = None,
+                 version_only: bool = False) -> argparse.ArgumentParser:
     """The argument parser: of ``command`` only when it is one of ``COMMANDS`` (only its module
-    imported), else of every command (``vaultopt --help``, a mistyped command)."""
+    imported), of none for ``vaultopt --version`` (``version_only``: 0.9 s -> 0.2 s, no
+    matplotlib), else of every command (``vaultopt --help``, a mistyped command)."""
     p = argparse.ArgumentParser(
         prog="vaultopt", description="Pole-vault technique optimisation: elastica pole, "
         "two-segment athlete, direct collocation (CasADi/Ipopt).",
@@ -56,7 +58,8 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"vaultopt {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    names = [command] if command in COMMANDS else list(COMMANDS)
+    names = ([command] if command in COMMANDS else
+             [] if command is None and version_only else list(COMMANDS))
     modules = {n: command_module(n) for n in names}
 
     def add(name, help_):
@@ -147,7 +150,8 @@ def main(argv=None) -> int:
             command = _command(argv)
             # named already while its module is imported (a signal then names the command)
             stop.command = command if command in COMMANDS else ""
-            parser = build_parser(command)
+            parser = build_parser(command, version_only="--version" in argv
+                                  and "--help" not in argv and "-h" not in argv)
             a = parser.parse_args(argv)
             if not getattr(a, "command", None):
                 parser.print_help()
