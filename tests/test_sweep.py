@@ -342,6 +342,8 @@ def test_dips_are_found_by_the_mean_of_the_two_neighbours_along_an_axis():
     # start (3, 1) is the highest stiffness neighbour: the other one is taken
     assert sw.dips(g, rows) == {(2, 1): (1, 1)}
     assert sw.dips(g, rows, tried={((2, 1), (1, 1))}) == {}
+    # ... unless that start was itself improved by the second pass
+    assert sw.dips(g, rows, tried={((2, 1), (1, 1))}, improved={(3, 1)}) == {(2, 1): (3, 1)}
     rows[("reoptimised", (2, 1))]["start"] = ""
     assert sw.dips(g, rows) == {(2, 1): (3, 1)}
     # an invalid neighbour: no mean along that axis

@@ -804,12 +804,12 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
                       complete=True)
 
 
-def dips(grid: Grid, rows: Mapping, tried=()) -> dict:
+def dips(grid: Grid, rows: Mapping, tried=(), improved=()) -> dict:
     """The second pass's points: ``{idx: neighbour idx}`` for every valid re-optimised point
     more than ``DIP_M`` below the mean of its two neighbours along an axis (both valid), with
     the highest of those neighbours that is higher than the point, not the start the point
-    was solved from (the same start gives the same optimum) and not in ``tried`` (pairs
-    (idx, neighbour))."""
+    was solved from (the same start gives the same optimum, unless that neighbour is in
+    ``improved``) and not in ``tried`` (pairs (idx, neighbour))."""
     h = {idx: r["peak_height_m"] for (t, idx), r in rows.items()
          if t == "reoptimised" and feasible(r)}
     out = {}
@@ -820,7 +820,7 @@ def dips(grid: Grid, rows: Mapping, tried=()) -> dict:
             a, b = (idx[:ax] + (idx[ax] + step,) + idx[ax + 1:] for step in (-1, 1))
             if a in h and b in h and hp < 0.5 * (h[a] + h[b]) - DIP_M:
                 cands |= {n for n in (a, b) if h[n] > hp and (idx, n) not in tried
-                          and grid.label(n) != start}
+                          and (grid.label(n) != start or n in improved)}
         if cands:
             out[idx] = max(sorted(cands), key=lambda n: h[n])
     return out
@@ -828,10 +828,10 @@ def dips(grid: Grid, rows: Mapping, tried=()) -> dict:
 
 def _second_pass(grid, rows, problems, eng, init_of, inits, on_result, progress, total):
     """The second pass of ``run`` (module docstring): rows updated in place."""
-    tried = set()
+    tried, improved = set(), set()
     n_done = total
     for _ in range(DIP_ROUNDS):
-        todo = {idx: nb for idx, nb in dips(grid, rows, tried).items()
+        todo = {idx: nb for idx, nb in dips(grid, rows, tried, improved).items()
                 if init_of(nb) is not None}
         if not todo:
             return
@@ -867,6 +867,7 @@ def _second_pass(grid, rows, problems, eng, init_of, inits, on_result, progress,
                              f"from {grid.label(nb)}")
                     res = pr.result
                     inits[idx] = (res.sim.columns, res.profile, float(res.T))
+                    improved.add(idx)
                 else:      # nothing new to write: the row's time and attempts only
                     new = dict(old, wall_s=old["wall_s"] + wall,
                                attempts=old["attempts"] + max(len(pr.attempts), 1))
