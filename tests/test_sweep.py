@@ -344,6 +344,9 @@ def test_dips_are_found_by_the_mean_of_the_two_neighbours_along_an_axis():
     assert sw.dips(g, rows, tried={((2, 1), (1, 1))}) == {}
     # ... unless that start was itself improved by the second pass
     assert sw.dips(g, rows, tried={((2, 1), (1, 1))}, improved={(3, 1)}) == {(2, 1): (3, 1)}
+    # a start of the second pass (a resumed sweep) counts as that neighbour
+    rows[("reoptimised", (2, 1))]["start"] = g.label((3, 1)) + sw.SECOND_PASS
+    assert sw.dips(g, rows) == {(2, 1): (1, 1)}
     rows[("reoptimised", (2, 1))]["start"] = ""
     assert sw.dips(g, rows) == {(2, 1): (3, 1)}
     # an invalid neighbour: no mean along that axis

@@ -814,7 +814,8 @@ def dips(grid: Grid, rows: Mapping, tried=(), improved=()) -> dict:
          if t == "reoptimised" and feasible(r)}
     out = {}
     for idx, hp in h.items():
-        start = rows[("reoptimised", idx)].get("start")
+        # (a point the second pass solved again was solved from that neighbour: the same)
+        start = str(rows[("reoptimised", idx)].get("start", "")).removesuffix(SECOND_PASS)
         cands = set()
         for ax in range(len(grid.shape)):
             a, b = (idx[:ax] + (idx[ax] + step,) + idx[ax + 1:] for step in (-1, 1))
