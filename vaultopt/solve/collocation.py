@@ -230,10 +230,11 @@ def _canonical(v) -> str:
 
 def structure_key(spec: Spec) -> str:
     """What fixes the NLP's shape (and every number not in ``parameter_values``): the athlete,
-    the number of mesh intervals (their lengths are parameters), degree, scheme, objective, the free
-    designs, the elastic and least-work flags, whether the pole is extensible, and every field of the spec, its limits and its
-    optimisation settings that ``PARAMETER_FIELDS`` does not name -- so a field added later is
-    structure until it is made a parameter. Two specs with the same key share one built NLP."""
+    the number of mesh intervals (their lengths are parameters), degree, scheme, objective, the
+    free designs, the elastic and least-work flags, whether the pole is extensible, and every
+    field of the spec, its limits and its optimisation settings that ``PARAMETER_FIELDS`` does
+    not name -- so a field added later is structure until it is made a parameter. Two specs
+    with the same key share one built NLP."""
     o = spec.opt
     parts = [f"mesh={o.mesh_intervals if spec.mesh is None else len(spec.mesh)}",
              f"axial={bool(spec.inv_axial)}",

@@ -24,8 +24,9 @@ table on one worker or many, and when resumed.
 The second pass. A walk from one neighbour can end in a poorer local optimum than the
 neighbours' (measured on the 11 x 8 pole map: B 2700 N m^2, L 4.8 m at 6.462 m between 6.536
 and 6.597 m). After the walk, a valid point more than ``DIP_M`` below the mean of its two
-neighbours along an axis (both valid) is solved again from the higher of them not yet tried;
-a valid, verified vault higher than the point's is kept (its row's ``start`` says "second
+neighbours along an axis (both valid) is solved again from the higher of them that is not its
+own start (the same start gives the same optimum) and not yet tried (``dips``); a valid,
+verified vault higher than the point's is kept (its row's ``start`` says "second
 pass"), else the point keeps its optimum; the time of either is added to the row. Up to
 ``DIP_ROUNDS`` rounds, each from the heights the round before left (``second_pass=False``
 skips it).
