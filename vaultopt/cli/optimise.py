@@ -12,7 +12,7 @@ from vaultopt.reporting.text import clearance_words
 from vaultopt.results.store import check_out_dir
 from vaultopt.reporting.text import plant_words
 from vaultopt.results.writing import init_from_result, plant_dict, write_optimisation
-from vaultopt.solve.optimise import conclusive, optimise
+from vaultopt.solve.optimise import conclusive, optimise, stop_words
 from vaultopt.solve.robust import optimise_robust, outcome_words
 from vaultopt.solve.pole_choice import suggest_pole, wants_pole_choice
 from vaultopt.solve.simulate import OUTCOMES
@@ -69,17 +69,16 @@ def cmd_optimise(a) -> int:
     return 0 if res.converged else 1
 
 
-def infeasible_words(stats: dict) -> str:
+def infeasible_words(stats: dict, verdict_max_mesh=None) -> str:
     """The headline's words for an infeasible verdict: "no vault meets every limit" only when
     the verdict is conclusive (``optimise.conclusive``); otherwise that none was found and what
-    stopped the search before it was proven."""
+    stopped the search before it was proven (``optimise.stop_words``)."""
     v = stats.get("verdict")
     if conclusive(v):
         return "no vault meets every limit"
     stop = (v or {}).get("stopped", "")
-    why = (f"stopped by the time limit of {stats['time_limit_s']:g} s" if stop == "time limit"
-           else "stopped at the finest mesh allowed (optimisation.verdict_max_mesh)"
-           if stop.startswith("mesh cap") else f"stopped: {stop}" if stop else "")
+    limit = stats.get("time_limit_s", float("nan"))
+    why = f"stopped by {stop_words(stop, limit, verdict_max_mesh)}" if stop else ""
     return "none found, NOT PROVEN that none exists" + (f": {why}" if why else "")
 
 
@@ -101,7 +100,7 @@ def summary_lines(prob, res) -> list:
     else:
         cap = st.get("cap")
         if st.get("solved") == "infeasible":
-            why = infeasible_words(st)
+            why = infeasible_words(st, prob.optimisation.verdict_max_mesh)
         elif cap == "time":
             why = f"time limit of {st['time_limit_s']:g} s reached before a verdict"
         elif cap == "iterations":

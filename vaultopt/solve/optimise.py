@@ -550,6 +550,18 @@ def conclusive(info: dict | None) -> bool:
     return bool(info) and info.get("stopped") == NOT_SHRINKING
 
 
+def stop_words(stop: str, time_limit_s: float, verdict_max_mesh=None) -> str:
+    """What stopped an inconclusive verdict's search (``info["stopped"]``), in words: "the time
+    limit of 60 s", "the finest mesh allowed (optimisation.verdict_max_mesh = 48)", "the failure
+    of the feasibility phase (...) on the next finer mesh"."""
+    if stop == "time limit":
+        return f"the time limit of {time_limit_s:g} s"
+    if stop.startswith("mesh cap"):
+        return ("the finest mesh allowed (optimisation.verdict_max_mesh"
+                + (f" = {verdict_max_mesh})" if verdict_max_mesh is not None else ")"))
+    return f"the {stop} on the next finer mesh"
+
+
 def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_limit=None,
              max_iter=None, feasibility_first=False) -> OptimiseResult:
     """Optimal torques (and pole / take-off where free) for ``problem``; see module docstring.
@@ -674,11 +686,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
             msg.append(f"{PROVEN_WORDS} ({_mesh_words(verdict)}: "
                        "no longer shrinking with a finer mesh)")
         else:
-            stop = verdict["stopped"]
-            why = (cap_words["time"] if stop == "time limit"
-                   else f"the finest mesh allowed (optimisation.verdict_max_mesh = "
-                        f"{o.verdict_max_mesh})" if stop.startswith("mesh cap")
-                   else f"the {stop} on the next finer mesh")
+            why = stop_words(verdict["stopped"], run.time_limit, o.verdict_max_mesh)
             msg.append(f"no valid vault found, not proven infeasible: {_mesh_words(verdict)}, "
                        f"still shrinking when the search was stopped by {why}; a finer mesh "
                        "may find a valid vault")
