@@ -240,6 +240,23 @@ def test_robustness_flags_the_limits_a_case_breaks(tight):
     assert re.search(r"breaks: shoulder torque 315 N m above the limit 310 N m", html)
 
 
+def test_robustness_nominal_is_the_verified_vault():
+    """The "as planned" row of an optimiser's result is the vault its verification passed:
+    released at the result's release time T, not by the chord criterion, which fires a fraction
+    of a microsecond after T, past the profile's last knot, where the torque rate drops to zero
+    and the wrist's angular velocity with it (the four-segment optimum: -10.0 -> -10.4 rad/s
+    in 0.5 us, a wrist-rate limit "broken" by a verified vault)."""
+    run = rn.load_run(ROOT / "results" / "reijne2016-4seg")
+    assert run.kind == "optimise" and run.get("verified") is not False
+    rob = rp.robustness(run)
+    n = rob["nominal"]
+    assert n["release_time_s"] == run.release_time_s
+    assert n["peak_height_m"] == pytest.approx(run.peak_height_m, abs=1e-6)
+    assert n["outcome"] == "valid" and n["limits_broken"] == []
+    # the cases release as the pole straightens: their times are their own
+    assert all(c["release_time_s"] != run.release_time_s for c in rob["cases"])
+
+
 # ============================================================================ pole and take-off
 def test_pole_and_takeoff_in_the_comparison(problem, alt):
     from vaultopt.model.pole import PoleProperties

@@ -189,6 +189,10 @@ def _check_scenarios(res, n):
     # the nominal scenario is the result: the shared profile, re-simulated
     assert res.resimulated_peak_height_m == pytest.approx(hs[0])
     assert len(b["plain"]["scenarios"]) == n
+    # the plain optimum's nominal scenario is its verified vault: released at its own T
+    pn = b["plain"]["scenarios"][0]
+    assert pn["case"] == "nominal" and pn["release_time_s"] == b["plain"]["release_time_s"]
+    assert pn["resimulated_peak_height_m"] == b["plain"]["resimulated_peak_height_m"]
     assert b["verified"] == (all(e["verified"] for e in b["scenarios"]))
 
 

@@ -126,8 +126,9 @@ def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | N
     t_max = max(run.problem.simulation.t_max, 1.5 * run.release_time_s)
     t0 = time.perf_counter()
 
-    def sim(p):
-        s = simulate_problem(run.problem, torques=p, pole=pole, x0=x0, t_max=t_max)
+    def sim(p, release_time=None):
+        kw = {} if release_time is None else dict(release_time=release_time)
+        s = simulate_problem(run.problem, torques=p, pole=pole, x0=x0, t_max=t_max, **kw)
         h = s.summary.get("peak_height_m", float("nan"))
         px = s.summary.get("peak_x_m") if s.released else None
         return dict(peak_height_m=float(h) if s.released else None, outcome=s.outcome,
@@ -135,7 +136,13 @@ def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | N
                     limits_broken=[v.words for v in check_limits(run.problem, s, torques=p,
                                                                     rel=VERIFY_REL)])
 
-    nominal = sim(prof)
+    # the plan as planned: released when the stored vault was (for an optimiser's result its
+    # release time T). By the chord criterion the release falls a fraction of a microsecond
+    # after T, past the profile's last knot, where the torque rate drops to zero and with it,
+    # through the elastica (psi_top depends on M1), the wrist's angular velocity: measured on
+    # the four-segment optimum, -10.0 -> -10.4 rad/s in 0.5 us, a limit "broken" by a vault
+    # the verification had passed. The cases release by the chord criterion.
+    nominal = sim(prof, run.release_time_s if run.released else None)
     nominal["stated_peak_height_m"] = run.peak_height_m
     cases = []
     for c in robustness_cases(prof, scale, shift, run.segments):

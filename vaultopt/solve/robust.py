@@ -728,11 +728,14 @@ def _relayout(nlp: RobustNLP, w) -> list | None:
 
 
 def robustness_of(run, problem, prof, scs, T_hint) -> list:
-    """The scenarios of a profile re-simulated with release as the pole straightens (the
-    report's robustness table): one entry per scenario."""
+    """The scenarios of a profile whose planned release is at ``T_hint`` (s) re-simulated, as
+    the report's robustness table: the nominal one released at ``T_hint`` (the vault the
+    profile's verification passed), the others as the pole straightens. One entry per
+    scenario."""
     out = []
     for sc in scs:
-        pk, pole, x0, sim = _simulate_scenario(run, problem, prof, sc, T_hint=T_hint)
+        kw = dict(release_time=T_hint) if sc.case == "nominal" else dict(T_hint=T_hint)
+        pk, pole, x0, sim = _simulate_scenario(run, problem, prof, sc, **kw)
         out.append(_scenario_report(problem, sc, pk, pole, x0, sim))
     return out
 
