@@ -288,9 +288,9 @@ def test_fast_optimise_with_a_free_spring():
     assert 5000.0 * (1 - 1e-6) <= sp.stiffness <= 50000.0 * (1 + 1e-6)   # Ipopt bound push
     assert 0.05 * (1 - 1e-6) <= sp.length <= 1.0 * (1 + 1e-6)
     assert sp.placement == "inserted"
-    # 8 intervals, no refinement: coarse (the plain pole's mesh 12 misses by 18 cm too); the
-    # refined optimum of the shipped problem agrees to 0.01 cm (docs/pole.md)
-    assert abs(r.peak_height_m - r.resimulated_peak_height_m) < 0.25
+    # 8 intervals, no refinement: measured 0.74 cm (17.8 cm on 12 intervals before the elastica
+    # was held on its stable branch, docs/pole.md "The stable branch")
+    assert abs(r.peak_height_m - r.resimulated_peak_height_m) < 0.02
     c = r.sim.columns
     assert np.min(c["spring_length_m"]) >= -1e-3
     np.testing.assert_allclose(c["spring_length_m"], sp.length - c["Rn_N"] / sp.stiffness,
@@ -300,6 +300,69 @@ def test_fast_optimise_with_a_free_spring():
     # the take-off energy limit of the problem file (the plain pole's 362.1 J) holds at t = 0
     assert p.limits.takeoff_pole_energy_max == 362.2
     assert c["E_pole_J"][0] <= 362.2 + 1e-4   # Ipopt's tolerance (block scale 1000 J)
+
+
+def test_straight_bending_part_above_buckling_is_the_unstable_branch():
+    """With a spring in series the elastica's equations also hold for the straight bending part
+    above its buckling load (k = 0, p > pi: the spring alone sets the force), an unstable
+    equilibrium. The state the NLP of reijne2016-spring-free jumped to in its last interval
+    (mesh 12, before the branch condition; docs/pole.md "The stable branch"): its residuals
+    vanish as the physical state's do at the same chord and moment, with 2.5 times the force,
+    but det(dr/dz) is positive, where the physical branch (the solver's continuation) has it
+    negative, as every state of the shipped vaults."""
+    import casadi as ca
+    from vaultopt.model import pole as P
+    from vaultopt.solve.collocation import POLE_STABLE_MARGIN
+    props = PoleProperties(2522.0, 4.57, None, Spring(70057.204277398, 0.06944267576602128,
+                                                      "inserted", 0.0))
+    chord, M = 4.524300000000173, -1.781692980527072
+    ps = PoleSolver(props)
+    par = ps.par(chord, M)
+    z = ca.SX.sym("z", 3)
+    det = ca.Function("det", [z], [ca.det(ca.jacobian(P.RESIDUAL_F(z, par), z))])
+    straight = np.array([5.070796494488463, 0.0003347805494001453, 3.500000034816646])
+    phys = ps.solve(chord, M)
+    assert phys.ok and phys.z[1] > 0.05
+    for zz in (straight, phys.z):
+        assert np.max(np.abs(np.asarray(P.RESIDUAL_F(zz, par)))) < 1e-6
+    rn = lambda zz: float(np.asarray(P.OUTPUTS_F(zz, par)).ravel()[P.OUTPUT_NAMES.index("Rn")])
+    assert rn(straight) > 2.4 * rn(phys.z)
+    assert float(det(straight)) > 0.05
+    assert float(det(phys.z)) < -POLE_STABLE_MARGIN
+
+
+def test_free_spring_optimum_is_reproduced_by_its_resimulation():
+    """reijne2016-spring-free on its own mesh (12 intervals), first solve only: with the
+    elastica held on its stable branch the NLP's height is the re-simulated one to the
+    verification tolerance (before: 6.85 m against 6.63 m re-simulated on the shipped mesh,
+    a spring force of 3200 N where the bent pole carries 1240 N)."""
+    import vaultopt
+    d = vaultopt.load_problem(os.path.join(ROOT, "problems",
+                                           "reijne2016-spring-free.toml")).to_dict()
+    d["optimisation"].update(max_refinements=0)
+    p = vaultopt.problem_from_dict(d, "spring-free.toml")
+    r = vaultopt.optimise(p)
+    assert r.status == "Solve_Succeeded", r.message
+    assert abs(r.peak_height_m - r.resimulated_peak_height_m) < 0.01
+
+
+def test_the_branch_condition_is_a_spring_pole_block_only():
+    """The NLP of a pole with a spring has the block det(dr/dz) <= -POLE_STABLE_MARGIN at every
+    mesh and collocation point, kept in the feasibility phase; the plain pole's NLP has none
+    (it cannot reach its straight state below chord 0.99 L: the reference NLP is unchanged)."""
+    import vaultopt
+    from vaultopt.solve.collocation import POLE_STABLE_MARGIN
+    from vaultopt.solve.optimise import _Run
+    sp = vaultopt.load_problem(os.path.join(ROOT, "problems", "reijne2016-spring-free.toml"))
+    plain = vaultopt.load_problem(os.path.join(ROOT, "problems", "reijne2016.toml"))
+    for elastic in (False, True):
+        tr = _Run(sp, None, None, None).transcription(None, elastic=elastic)
+        b = [x for x in tr._blocks if x.name == "pole_stable"]
+        assert len(b) == 1 and b[0].size == tr.N * (tr.d + 1) + 1
+        assert np.all(b[0].ub == -POLE_STABLE_MARGIN) and np.all(np.isneginf(b[0].lb))
+        assert "slack_pole_stable" not in {n for n, _ in tr._slacks}
+    tr = _Run(plain, None, None, None).transcription(None)
+    assert not [x for x in tr._blocks if x.name == "pole_stable"]
 
 
 def test_vault_without_a_pole_solution_at_takeoff_is_checked_and_worded():

@@ -239,7 +239,7 @@ class VaultModel:
             out["spring_length_m"] = po["spring_length"]
             out["spring_compression_m"] = l0 - po["spring_length"]
             out["spring_energy_J"] = po["U_spring"]
-        return dict(r=r, xdot=xdot, Mbar=Mbar, Q=Q, F=F, chord=l, beta=beta, betad=betad,
+        return dict(r=r, rz=rz, xdot=xdot, Mbar=Mbar, Q=Q, F=F, chord=l, beta=beta, betad=betad,
                     com=com, comd=comd, powers=powers, po=po, pts=pts, outputs=out,
                     E_kin=E_kin, E_pot=E_pot)
 

@@ -63,6 +63,9 @@ LIMIT_MARGINS = {
     "omega": 0.0,             # - (fraction of omega_max)
     "release_angle": 0.0,     # rad
     "work": 0.0,              # - (fraction of work_fraction_max)
+    # m: a spring held at its bottoming-out length at a point dipped 14-16 um below it between
+    # the points (reijne2016-spring-free, its 8- and 12-interval optima)
+    "spring_length": 1e-4,
 }
 #: interval fractions between the collocation points where the joints' linear limits are also
 #: imposed (``Transcription._between_points``)
@@ -305,7 +308,15 @@ def _finite(b) -> bool:
 
 #: constraint blocks that are the model and the transcription, never relaxed by ``elastic``
 EQUATIONS = ("takeoff", "mesh", "continuity", "dynamics", "pole", "pole_mesh", "elliptic",
-             "power_split", "power_split_mesh", "power_split_between")
+             "pole_stable", "power_split", "power_split_mesh", "power_split_between")
+#: how far from the fold of the elastica's branch (det(dr/dz) = 0) a pole with a spring must
+#: stay: det <= -POLE_STABLE_MARGIN. At the fold dz/dt, and with it the wrist rate, is
+#: unbounded and the NLP degenerate (reijne2016-spring-free with det <= 0: 380 iterations at
+#: infeasibility 1e-8 without converging, the spring at the stiffness where the release is just
+#: reachable). The states the simulator follows on the shipped vaults: det <= -0.023 for every
+#: vault but two hand-tuned spring vaults in their last milliseconds before the simulator loses
+#: the pole at a fold (-0.014, -0.003).
+POLE_STABLE_MARGIN = 0.01
 #: weight of a limit's slack in the elastic objective (scaled units); the release chord defines
 #: the release and is the last thing to give up
 ELASTIC_WEIGHTS = {"release_chord": 100.0}
@@ -605,9 +616,9 @@ class Transcription:
                           out["beta_rad"], out["pole_angle_rad"], out["com_x_m"], out["com_y_m"],
                           out["com_vx_mps"], out["com_vy_mps"], out["body_angle_rad"],
                           out["E_total_J"])
-        if m.spring:   # the spring's length, for its bottoming-out limit
-            path_names = path_names + ["spring_length"]
-            path = ca.vertcat(path, out["spring_length_m"])
+        if m.spring:   # the spring's length, for its bottoming-out limit, and the branch
+            path_names = path_names + ["spring_length", "pole_branch"]
+            path = ca.vertcat(path, out["spring_length_m"], ca.det(e["rz"]))
         if self.spec.limits.takeoff_pole_energy_max is not None:
             path_names = path_names + ["E_pole"]
             path = ca.vertcat(path, out["E_pole_J"])
@@ -716,8 +727,19 @@ class Transcription:
         if spec.limits.takeoff_pole_energy_max is not None:   # at t = 0 (the first mesh point)
             self._limit("takeoff_pole_energy", "takeoff_pole_energy_max", row["E_pole"][0],
                         None, spec.limits.takeoff_pole_energy_max, 1000.0, 0.0)
+        if m.spring:
+            # the elastica on its stable branch: det(dr/dz) < 0, the sign on every state the
+            # simulator follows (continuation from take-off), shipped vaults with and without a
+            # spring alike. With a spring in series the equations also hold for the straight
+            # bending part above its buckling load (k = 0, p > pi), an unstable equilibrium
+            # where the spring alone sets the force (det > 0); without this block the NLP
+            # jumped onto it in the last interval (reijne2016-spring-free: 6.85 m, 6.63 m
+            # re-simulated). Not relaxed in the feasibility phase (EQUATIONS). docs/pole.md
+            self._con("pole_stable", row["pole_branch"], None, -POLE_STABLE_MARGIN, 1.0, "", tall,
+                      "elastica on its stable branch (det of its Jacobian in z <= 0)")
         if spec.spring is not None and spec.spring.min_length is not None:
-            self._con("spring_min_length", row["spring_length"], spec.spring.min_length, None,
+            self._con("spring_min_length", row["spring_length"],
+                      spec.spring.min_length + LIMIT_MARGINS["spring_length"], None,
                       1.0, "m", tall, "spring length (bottoming out)")
         self._con("chord", row["chord"] / v["L_total"], None, lim["release_chord_ratio"], 1.0,
                   "L", tall, "chord ratio")
