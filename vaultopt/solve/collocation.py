@@ -736,7 +736,8 @@ class Transcription:
             # jumped onto it in the last interval (reijne2016-spring-free: 6.85 m, 6.63 m
             # re-simulated). Not relaxed in the feasibility phase (EQUATIONS). docs/pole.md
             self._con("pole_stable", row["pole_branch"], None, -POLE_STABLE_MARGIN, 1.0, "", tall,
-                      "elastica on its stable branch (det of its Jacobian in z <= 0)")
+                      "elastica on its stable branch (det of its Jacobian in z, at most "
+                      f"-{POLE_STABLE_MARGIN:g})")
         if spec.spring is not None and spec.spring.min_length is not None:
             self._con("spring_min_length", row["spring_length"],
                       spec.spring.min_length + LIMIT_MARGINS["spring_length"], None,
