@@ -264,14 +264,16 @@ def test_a_compile_in_the_run_is_not_counted_in_its_time_limit(cache, monkeypatc
                                                                tmp_path_factory):
     """VAULTOPT_NLP_COMPILE=wait compiles in the run (here a stand-in compiler that takes 6 s
     and fails): the run's time limit of 6 s is not spent by it (without the exclusion its first
-    solve, given half the limit, stops at its first iteration); the run converges."""
+    solve, given half the limit, stops at its first iteration); the run converges. One mesh
+    (no refinement): the refinements' own builds and solves took 7.9 s on a slow day and ran
+    into the limit, which is not what this test is about."""
     from vaultopt.solve.optimise import optimise
     cc = tmp_path_factory.mktemp("cc") / "slow-cc"
     cc.write_text("#!/bin/sh\nsleep 6\nexit 1\n")
     cc.chmod(0o755)
     monkeypatch.setenv("CC", str(cc))
     monkeypatch.setenv("VAULTOPT_NLP_COMPILE", "wait")
-    r = optimise(tiny(), time_limit=6.0)
+    r = optimise(tiny(optimisation={"max_refinements": 0}), time_limit=6.0)
     assert r.stats["solves"][0]["build_time_s"] > 6.0
     assert r.converged and r.stats["cap"] is None, r.message
     nlp_cache.clear()

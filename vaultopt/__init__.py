@@ -21,17 +21,20 @@ The Python API (``docs/api.md``; ``dir(vaultopt)`` lists it)::
 """
 from __future__ import annotations
 
-import vaultopt._runtime  # noqa: F401  (first: one BLAS/OpenMP thread before numpy, casadi load)
-
-import importlib
-import os
-from dataclasses import dataclass, field
-from pathlib import Path
-
+# first the signal handling (standard-library modules only, the light ones), so that a Ctrl-C
+# during every later import ends it with one line (measured on a slow day: a SIGINT at start
+# landed in dataclasses' import of inspect, before the block, and printed its traceback)
 from vaultopt._interrupt import interruptible_imports
 
 # a Ctrl-C during these imports (CasADi functions are built at import) always ends them
 with interruptible_imports():
+    import vaultopt._runtime  # noqa: F401  (one BLAS/OpenMP thread before numpy, casadi load)
+
+    import importlib
+    import os
+    from dataclasses import dataclass, field
+    from pathlib import Path
+
     from vaultopt._version import __version__
     from vaultopt.model.pole import PoleProperties, Spring
     from vaultopt.model.torques import TorqueProfile

@@ -13,7 +13,6 @@ import contextlib
 import signal
 import sys
 import threading
-from pathlib import Path
 
 _requested: list[int] = []
 
@@ -101,6 +100,7 @@ def _one_line_at_start():
     package's imports ends with one line, as one later does, instead of Python's traceback of
     whatever was being imported: ``sys.excepthook`` prints :data:`AT_START` for the
     KeyboardInterrupt (Python still ends the process by SIGINT: shell status 130)."""
+    from pathlib import Path   # (here: the module is imported before the package's imports)
     argv0 = Path(sys.argv[0]) if sys.argv and sys.argv[0] else None
     if argv0 is None or not (argv0.name == "vaultopt" or (argv0.name == "__main__.py"
                                                           and argv0.parent.name == "vaultopt")):
