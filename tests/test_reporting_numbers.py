@@ -257,6 +257,31 @@ def test_robustness_nominal_is_the_verified_vault():
     assert all(c["release_time_s"] != run.release_time_s for c in rob["cases"])
 
 
+def test_a_valid_but_not_verified_optimum_says_so(alt):
+    """A converged optimum whose re-simulation breaks a limit between the collocation points
+    (solution.json ``verified: false``; reijne2016-spring-free) re-simulates as a valid vault,
+    so its outcome is "valid": the report's verdict, the comparison's words and the export's
+    line must still say that it is not verified, with the limit broken (before: "valid vault",
+    "optimiser: converged", nothing else)."""
+    run = rn.load_run(ROOT / "results" / "reijne2016")
+    assert run.valid and run.not_verified is None
+    words = "wrist angular velocity -10.77 rad/s below the limit -10 rad/s at t = 0.903 s"
+    solver = dict(run.summary["solver"], verified=False, limits_broken=[words])
+    bad = replace(run, summary=dict(run.summary, verified=False, solver=solver))
+    assert bad.valid and bad.not_verified == "the re-simulated vault breaks " + words
+    html = rp.report_html(bad, [alt], None, phase_events(bad), _cheap_figs([bad, alt]))
+    assert "valid vault, not verified" in html and "NOT verified: the re-simulated" in html
+    assert "valid vault</span>" not in html
+    assert f"{bad.label} is not verified: the re-simulated vault breaks" in html
+    assert any("is not verified" in w for w in cmp.differences(bad, alt))
+    plain = rp.report_html(run, [alt], None, phase_events(run), _cheap_figs([run, alt]))
+    assert "not verified" not in plain.lower()
+    # a heights-disagree failure is named from the message
+    msg = "the re-simulation does not verify the solution: its height differs by 2.0 cm"
+    other = replace(run, summary=dict(run.summary, verified=False, message=msg))
+    assert other.not_verified == msg
+
+
 # ============================================================================ pole and take-off
 def test_pole_and_takeoff_in_the_comparison(problem, alt):
     from vaultopt.model.pole import PoleProperties

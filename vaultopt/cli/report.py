@@ -74,7 +74,8 @@ def cmd_export(a) -> int:
             "no peak height (the re-simulated vault gives none)")
     pts = r.decathlon_points
     print(f"{r.label}: {peak}, {'no' if pts is None else pts} decathlon points, "
-          f"{r.outcome.replace('_', ' ')}")
+          f"{r.outcome.replace('_', ' ')}"
+          + (f", NOT verified ({r.not_verified})" if r.not_verified else ""))
     names = ", ".join(f"{ex.safe_name(x.label)}_technique.csv" for x in runs)
     print(f"wrote {out}/ (report.html, {names}, events, figures/"
           f"{', animation.gif' if not a.no_animation else ''}) in "

@@ -377,6 +377,8 @@ def differences(a: Run, b: Run) -> list[str]:
         if not r.valid:
             why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
             out.append(f"{r.label} is not a valid vault: {why} (no decathlon points)")
+        elif r.not_verified:
+            out.append(f"{r.label} is not verified: {r.not_verified}")
     xa, xb = a.peak_x_m, b.peak_x_m
     if xa is not None and xb is not None and abs(xa - xb) >= 0.01:
         dx = xa - xb

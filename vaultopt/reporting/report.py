@@ -302,6 +302,9 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
             why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
             out.append(f"{html.escape(r.label)} is not a valid vault: {html.escape(why)} "
                        "(no decathlon points).")
+        elif r.not_verified:
+            out.append(f"{html.escape(r.label)} is not verified: "
+                       f"{html.escape(r.not_verified)}.")
     ch, lb = setup_change(a, b), html.escape(b.label)
     if "pole" in ch:
         p = ch["pole"]
@@ -618,6 +621,10 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                           else f"NOT robust: {n_ok} of {rb['n_scenarios']} scenarios valid "
                                "(the closest profile found)")
                        + "</span> — the verdict above is the vault as planned</span>")
+    nv = run.not_verified        # a valid outcome the re-simulation does not confirm
+    if nv:
+        solver += (f"<br><span class='small bad'>NOT verified: {e(nv)}; the height is the "
+                   "re-simulated vault's, not an achieved one</span>")
     hv = _fmt(h, ".2f")
     parts.append("<div class='headline'>"
                  f"<div>Predicted height<br><span class='big'>{hv} m</span><br>"
@@ -628,8 +635,9 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                  + (f"IAAF table for {hv} m" if pts is not None
                     else e(f"none: {run.decathlon_points_reason}"))
                  + "</span></div>"
-                 f"<div>Verdict<br><span class='big {'ok' if valid else 'bad'}'>"
-                 f"{'valid vault' if valid else e(out_txt)}</span><br>"
+                 f"<div>Verdict<br><span class='big {'ok' if valid and not nv else 'bad'}'>"
+                 f"{('valid vault, not verified' if nv else 'valid vault') if valid else e(out_txt)}"
+                 "</span><br>"
                  f"<span class='small'>peak at {_fmt(run.peak_x_m, '+.2f')} m (bar zone "
                  f"{num(bz[0], '.2f')} to {num(bz[1], '.2f')} m); release "
                  f"{run.release_time_s:.2f} s after "

@@ -121,6 +121,21 @@ class Run:
         return self.outcome == "valid"
 
     @property
+    def not_verified(self) -> str | None:
+        """Why an optimiser's result is not verified, in words (None when it is, or when the
+        run is no optimiser result or its file predates the key): a valid vault the
+        re-simulation does not confirm (a limit broken between the collocation points, or
+        heights that disagree) must not read as an achieved one (docs/reports.md)."""
+        if self.kind != "optimise" or self.summary.get("verified", True):
+            return None
+        broken = (self.summary.get("solver") or {}).get("limits_broken") or []
+        if broken:
+            return "the re-simulated vault breaks " + "; ".join(broken)
+        msg = str(self.summary.get("message") or "")
+        part = next((m for m in msg.split("; ") if "re-simulation does not verify" in m), "")
+        return part or "the re-simulation does not confirm the optimiser's vault"
+
+    @property
     def release_time_s(self) -> float:
         """Release time (s): the end of the stored trajectory (for an optimiser result, its
         re-simulation; the collocation's own release time is ``summary["release_time_s"]``)."""
