@@ -274,6 +274,10 @@ def test_a_valid_but_not_verified_optimum_says_so(alt):
     assert "valid vault</span>" not in html
     assert f"{bad.label} is not verified: the re-simulated vault breaks" in html
     assert any("is not verified" in w for w in cmp.differences(bad, alt))
+    files = ex.export_files([bad, alt], rate=100.0, robustness=False, animation=False,
+                            vector=None)
+    inputs = json.loads(files["export.json"])["inputs"]
+    assert inputs[0]["not_verified"] == bad.not_verified and inputs[1]["not_verified"] is None
     plain = rp.report_html(run, [alt], None, phase_events(run), _cheap_figs([run, alt]))
     assert "not verified" not in plain.lower()
     # a heights-disagree failure is named from the message
