@@ -196,3 +196,24 @@ def test_a_signal_lost_during_the_package_imports_still_ends_them():
             pass
     finally:
         signal.signal(signal.SIGINT, old)
+
+
+@pytest.mark.parametrize("argv, orig, ours", [
+    (["-m"], ["python", "-m", "vaultopt", "simulate"], True),     # python -m vaultopt
+    (["/venv/bin/vaultopt"], ["/venv/bin/vaultopt", "simulate"], True),
+    (["-m"], ["python", "-m", "mytool"], False),                  # another module's package
+    (["myscript.py"], ["python", "myscript.py"], False),          # a user's own script
+])
+def test_one_line_at_start_only_for_the_vaultopt_command(monkeypatch, capsys, argv, orig, ours):
+    """The one line of a SIGINT during the package's imports is printed for the ``vaultopt``
+    command, also as ``python -m vaultopt`` (while runpy imports the package sys.argv[0] is
+    still "-m": before, that case printed the traceback of whatever was being imported), and
+    never for a user's own program that imports vaultopt."""
+    from vaultopt import _interrupt
+    monkeypatch.setattr(sys, "argv", argv)
+    monkeypatch.setattr(sys, "orig_argv", orig, raising=False)
+    monkeypatch.setattr(sys, "excepthook", sys.__excepthook__)
+    _interrupt._one_line_at_start()
+    sys.excepthook(KeyboardInterrupt, KeyboardInterrupt(), None)
+    err = capsys.readouterr().err
+    assert (err.strip() == AT_START) == ours, err

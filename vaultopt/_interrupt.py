@@ -102,8 +102,12 @@ def _one_line_at_start():
     KeyboardInterrupt (Python still ends the process by SIGINT: shell status 130)."""
     from pathlib import Path   # (here: the module is imported before the package's imports)
     argv0 = Path(sys.argv[0]) if sys.argv and sys.argv[0] else None
+    # ``python -m vaultopt``: while runpy imports the package, sys.argv[0] is still "-m"
+    orig = list(getattr(sys, "orig_argv", ()))
+    by_m = any(a == "-m" and b == "vaultopt" for a, b in zip(orig, orig[1:]))
     if argv0 is None or not (argv0.name == "vaultopt" or (argv0.name == "__main__.py"
-                                                          and argv0.parent.name == "vaultopt")):
+                                                          and argv0.parent.name == "vaultopt")
+                             or (str(argv0) == "-m" and by_m)):
         return
     previous = sys.excepthook
 
