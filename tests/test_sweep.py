@@ -441,6 +441,33 @@ def test_out_dir_rules(swept, tmp_path, capsys):
     assert not new.exists()
 
 
+def test_force_never_deletes_a_users_files_in_a_sweep_directory(swept, ref, tmp_path):
+    """--force starts a sweep over only if the directory holds nothing but what vaultopt wrote
+    (the marker's ``files``, the points' result directories, leftovers of an interrupted
+    atomic write): before, a user's notes beside the rows were deleted with it."""
+    from vaultopt.results.store import ResultError
+    from vaultopt.results.sweep_store import SweepStore
+    src, r, _ = swept
+    assert r.returncode == 0
+    out = tmp_path / "copy"
+    shutil.copytree(src, out)
+    listed = json.loads((out / "result.json").read_text())["files"]
+    assert {"sweep.csv", "sweep.json", "summary.md", "figures/height.png"} <= set(listed)
+    grid = sw.Grid(sw.as_axes({"pole.stiffness": [2400.0, 2600.0]}))
+    point = next((out / "points" / "kept").iterdir())
+    for mine in (out / "coach_notes.txt", out / "figures" / "mine.png", point / "notes.txt"):
+        mine.write_text("mine")
+        with pytest.raises(ResultError) as e:
+            SweepStore(out, ref, grid, force=True)
+        shown = mine.relative_to(out).as_posix()
+        assert f"holds files vaultopt did not write ({shown})" in str(e.value), str(e.value)
+        assert mine.read_text() == "mine" and (out / "sweep.csv").is_file()
+        mine.unlink()
+    (out / ".sweep.csv.tmp-ab12_x").write_text("")      # a killed atomic write's leftover
+    SweepStore(out, ref, grid, force=True)               # started over
+    assert sorted(p.name for p in out.iterdir()) == ["problem.toml", "result.json", "sweep.csv"]
+
+
 def test_ctrl_c_keeps_finished_points_and_rerun_completes(tmp_path):
     out = tmp_path / "interrupted"
     args = ["sweep", REF, "--vary", "pole.stiffness=2500:2550:2", "--technique", "reoptimise",
@@ -463,7 +490,7 @@ def test_ctrl_c_keeps_finished_points_and_rerun_completes(tmp_path):
         if p.poll() is None:
             p.kill()
     assert p.returncode == 130, err
-    assert "interrupted" in err and "Traceback" not in err
+    assert "interrupted; 1 finished point kept in" in err and "Traceback" not in err
     assert stopped_in < 15.0          # stopped, not waiting for the running point (~2-5 s)
     rows = read_rows(out / "sweep.csv", ["pole.stiffness"])
     assert [r["pole.stiffness"] for r in rows] == [2500.0]           # the seed, finished
@@ -476,6 +503,31 @@ def test_ctrl_c_keeps_finished_points_and_rerun_completes(tmp_path):
     assert rows2[0]["wall_s"] == rows[0]["wall_s"]                   # kept, not recomputed
     assert rows2[1]["start"] == "pole.stiffness=2500"
     assert json.loads((out / "sweep.json").read_text())["complete"]
+
+
+def test_interrupt_while_drawing_still_writes_sweep_json(ref, tmp_path, monkeypatch, capsys):
+    """A signal after the last point, while the figures are drawn, still leaves sweep.json
+    (every point finished: "complete": true; before, there was none), and the command's line
+    counts the points kept; one before any point finished says so."""
+    from vaultopt._interrupt import Interrupted
+    from vaultopt.cli import main
+
+    def stopped(*a, **k):
+        raise Interrupted()
+
+    monkeypatch.setattr(rep, "sweep_figures", stopped)
+    out = tmp_path / "late"
+    args = ["sweep", str(REF), "--vary", "pole.stiffness=2400:2650:2", "--technique", "kept",
+            "--workers", "0", "--out", str(out), "--quiet"]
+    assert main(args) == 130
+    assert "interrupted; 2 finished points kept in" in capsys.readouterr().err
+    js = json.loads((out / "sweep.json").read_text())
+    assert js["complete"] and not (out / "summary.md").exists()
+    monkeypatch.setattr(sw, "run", stopped)           # before any point finished
+    early = tmp_path / "early"
+    assert main(args[:-2] + [str(early), "--quiet"]) == 130
+    assert "interrupted; no point had finished" in capsys.readouterr().err
+    assert not json.loads((early / "sweep.json").read_text())["complete"]
 
 
 def test_interrupt_stops_running_points(ref):

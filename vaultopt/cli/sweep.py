@@ -12,6 +12,7 @@ from vaultopt.cli.errors import UserError
 from vaultopt.problem.keys import set_keys
 from vaultopt.problem.parse import load_problem
 from vaultopt.reporting.sweep_report import near_best, reason_of, sweep_to_dir
+from vaultopt.results.sweep_store import finished_points
 from vaultopt.solve.sweep import (TECHNIQUE_CHOICES, SweepError, default_workers, feasible,
                                   parse_vary)
 
@@ -119,8 +120,13 @@ def cmd_sweep(a) -> int:
         if bar is not None:
             bar.close()
             bar = None
-        print(f"vaultopt sweep: interrupted; the finished points are kept in {out}/ "
-              "(rerun the same command to resume)", file=sys.stderr)
+        n = finished_points(out)
+        print("vaultopt sweep: interrupted; " + (
+            "nothing written" if n is None else
+            f"no point had finished; {out}/ holds the sweep's definition (rerun the same "
+            "command to start it)" if n == 0 else
+            f"{n} finished point{'s' if n != 1 else ''} kept in {out}/ (rerun the same command "
+            "to resume)"), file=sys.stderr)
         return exc.exit_status
     except SweepError as exc:
         raise UserError(str(exc)) from None

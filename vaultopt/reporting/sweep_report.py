@@ -446,22 +446,25 @@ def sweep_to_dir(base: Problem, vary, out, technique="both", workers=None, sched
         engine.close()
         raise
     techs = sw.TECHNIQUE_CHOICES[technique]
+    table = None
     try:
         table = sw.run(base, grid, technique=technique, done=store.done(),
                        on_result=store.on_result, progress=progress, engine=engine,
                        diagnose=diagnose, second_pass=second_pass)
+        figs = sweep_figures(table, base)
+        files = figure_files(figs, vector=vector)
+        names = ["sweep.csv", "sweep.json", "summary.md"] + sorted(files) + ["points/"]
+        files["sweep.json"] = dumps_json(sweep_json(table, base, dict(
+            wall_s=time.perf_counter() - t0, resumed=store.resumed)))
+        files["summary.md"] = summary_md(table, base, names)
+        store.write_files(files)
     except BaseException:
-        part = sw.SweepTable(axes=grid.axes, rows=store.all_rows(techs), techniques=techs,
-                             complete=False)
+        # interrupted (or failed) during the points, or after them while drawing: sweep.json
+        # still says what is there ("complete" as the points are; a rerun draws the rest)
+        part = table if table is not None else sw.SweepTable(
+            axes=grid.axes, rows=store.all_rows(techs), techniques=techs, complete=False)
         store.write_files({"sweep.json": dumps_json(sweep_json(part, base))})
         raise
-    figs = sweep_figures(table, base)
-    files = figure_files(figs, vector=vector)
-    names = ["sweep.csv", "sweep.json", "summary.md"] + sorted(files) + ["points/"]
-    files["sweep.json"] = dumps_json(sweep_json(table, base, dict(
-        wall_s=time.perf_counter() - t0, resumed=store.resumed)))
-    files["summary.md"] = summary_md(table, base, names)
-    store.write_files(files)
     return table, store
 
 

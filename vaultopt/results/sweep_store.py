@@ -24,6 +24,7 @@ import io
 import json
 import math
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -155,6 +156,13 @@ class SweepStore:
                         f"{store.MARKER} of kind '{KIND}'); not overwritten, not even with "
                         "--force: choose another --out")
             elif force:
+                foreign = _foreign(self.out, marker)
+                if foreign:       # a user's notes beside the sweep: never deleted
+                    more = f" and {len(foreign) - 3} more" if len(foreign) > 3 else ""
+                    raise store.ResultError(
+                        f"{self.out}: not started over: it holds files vaultopt did not write ("
+                        + ", ".join(foreign[:3]) + more + "); move them, or choose another "
+                        "--out")
                 shutil.rmtree(self.out)
             elif marker.get("definition") != self.defn:
                 raise store.ResultError(
@@ -171,12 +179,14 @@ class SweepStore:
                     self.rows[(r["technique"], idx)] = r
         if not self.resumed:
             self.out.mkdir(parents=True, exist_ok=True)
-            meta = {"kind": KIND, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                    "command": self.argv, "cwd": os.getcwd(), "versions": store.versions(),
-                    "definition": self.defn}
+            self.meta = {"kind": KIND, "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                         "command": self.argv, "cwd": os.getcwd(), "versions": store.versions(),
+                         "definition": self.defn, "files": sorted(BASE_FILES)}
             write_file_atomic(self.out / "problem.toml", self.base.to_toml())
-            write_file_atomic(self.out / store.MARKER, store.dumps_json(meta))
+            write_file_atomic(self.out / store.MARKER, store.dumps_json(self.meta))
             write_file_atomic(self.out / CSV_NAME, rows_csv(grid.keys, []))
+        else:
+            self.meta = marker
 
     # ------------------------------------------------------------------ points
     def point_dir(self, technique: str, idx) -> Path:
@@ -229,9 +239,89 @@ class SweepStore:
         return sort_rows(self.grid, rows)
 
     def write_files(self, files: dict) -> None:
-        """Further files of the sweep (name -> str or bytes), each written atomically."""
+        """Further files of the sweep (name -> str or bytes), each written atomically, their
+        names first added to the marker's ``files`` (what ``force`` may delete)."""
+        listed = set(self.meta.get("files") or BASE_FILES)
+        if not set(files) <= listed:
+            self.meta = dict(self.meta, files=sorted(listed | set(files)))
+            write_file_atomic(self.out / store.MARKER, store.dumps_json(self.meta))
         for name, content in files.items():
             write_file_atomic(self.out / name, content)
+
+
+#: the files of every sweep directory (the points are under POINTS_DIR)
+BASE_FILES = (store.MARKER, "problem.toml", CSV_NAME)
+POINTS_DIR = "points"
+#: the files the sweep report writes, for a directory whose marker predates its ``files`` list
+_REPORT_FILES = ("sweep.json", "summary.md")
+#: what an interrupted atomic write leaves beside its target (write_file_atomic, store)
+_LEFTOVER = re.compile(r"^\..+\.(tmp|old)-[A-Za-z0-9_]+$")
+
+
+def _foreign(out: Path, marker: dict) -> list[str]:
+    """Entries of the sweep directory ``out`` that vaultopt did not write (relative paths): not
+    in its marker's ``files`` (for an older marker: the base files, sweep.json, summary.md and
+    figures/*.png|svg|pdf), not a leftover of an interrupted atomic write, and under points/
+    anything but result directories of the points' kinds that hold only their own files."""
+    listed = marker.get("files")
+    if listed is None:
+        listed = set(BASE_FILES) | set(_REPORT_FILES) | {
+            f"figures/{p.name}" for p in (out / "figures").glob("*")
+            if p.is_file() and p.suffix in (".png", ".svg", ".pdf")}
+    listed = set(listed)
+    dirs = {Path(f).parent.as_posix() for f in listed} - {"."}
+    out_list = []
+    for root, subdirs, names in os.walk(out):
+        rel = Path(root).relative_to(out)
+        if rel.parts[:1] == (POINTS_DIR,):
+            here = rel.as_posix() + "/"
+            if len(rel.parts) == 1:                   # points/: one folder per technique
+                out_list += [here + n + "/" for n in subdirs if n not in POINT_KIND]
+                out_list += [here + n for n in names]
+                subdirs[:] = [n for n in subdirs if n in POINT_KIND]
+                continue
+            kind = POINT_KIND[rel.parts[1]]           # points/<technique>/: result dirs
+            out_list += [here + n for n in names if not _LEFTOVER.match(n)]
+            for n in subdirs:
+                d = Path(root) / n
+                if _LEFTOVER.match(n):
+                    continue
+                m = _marker(d)
+                listed_d, why = (store._listed_files((d / store.MARKER).read_text())
+                                 if m is not None and m.get("kind") == kind else (None, "no"))
+                if why or d.is_symlink():
+                    out_list.append(here + n + "/")
+                else:
+                    out_list += [here + n + "/" + x for x in store._foreign(d, listed_d)]
+            subdirs[:] = []
+            continue
+        for n in list(subdirs):
+            r = (rel / n).as_posix()
+            if (Path(root) / n).is_symlink() or not (
+                    (r == POINTS_DIR and rel == Path(".")) or r in dirs or _LEFTOVER.match(n)):
+                out_list.append(r + "/")
+                subdirs.remove(n)
+            elif _LEFTOVER.match(n):
+                subdirs.remove(n)
+        for n in names:
+            r = (rel / n).as_posix()
+            if r not in listed and not _LEFTOVER.match(n):
+                out_list.append(r)
+    return sorted(out_list)
+
+
+def finished_points(out) -> int | None:
+    """How many rows (point and technique) the sweep directory ``out`` holds, or None when it
+    is no sweep directory (nothing written)."""
+    out = Path(out)
+    m = _marker(out) if out.is_dir() else None
+    if m is None or m.get("kind") != KIND:
+        return None
+    try:
+        with open(out / CSV_NAME, newline="") as fh:
+            return max(sum(1 for _ in csv.reader(fh)) - 1, 0)
+    except OSError:
+        return 0
 
 
 def _differs(old, new, out, base: Problem) -> str:
