@@ -396,3 +396,19 @@ def test_interrupted_compare_cleans_up(res, tmp_path):
                                str(out), "--vector", "none"], signal.SIGINT, tmp_path)
     assert rc == 130
     assert not out.exists() and _debris(tmp_path, "cmp") == []
+
+
+def test_the_hand_tuned_result_given_is_not_drawn_twice(runs):
+    """Exporting an optimum against the -handtuned result of its problem (a simulation of the
+    problem's own [torques], labelled by its directory name) compares with it once: before, the
+    problem's hand-tuned technique was simulated on the fly as well, and both curves, legends and
+    sentences appeared ("hand-tuned" and "hand")."""
+    opt, hand = runs["opt"], runs["hand"]
+    assert rp.is_hand_tuned_of(hand, opt.problem) and not rp.is_hand_tuned_of(runs["alt"],
+                                                                               opt.problem)
+    files = ex.export_files([opt, hand], robustness=False, animation=False, vector=None)
+    against = [o["label"] for o in json.loads(files["export.json"])["compared_against"]]
+    assert against == ["hand"]
+    files = ex.export_files([opt, runs["alt"]], robustness=False, animation=False, vector=None)
+    against = [o["label"] for o in json.loads(files["export.json"])["compared_against"]]
+    assert against == ["hand-tuned", "alt"]          # another technique: the baseline too

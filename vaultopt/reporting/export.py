@@ -185,7 +185,10 @@ def export_files(runs: list[Run], rate: float = DEFAULT_RATE, robustness: bool =
     notes = []
     if baseline:
         ht, why = rp.hand_tuned_baseline(main)
-        if ht is not None and not any(o.label == ht.label for o in others):
+        # not when it is among the runs given (under its label or another: the -handtuned
+        # result of the same problem), which drew it twice
+        if ht is not None and not any(o.label == ht.label or rp.is_hand_tuned_of(o, main.problem)
+                                      for o in others):
             say("simulating the hand-tuned baseline")
             others.insert(0, ht)
         elif why:

@@ -353,10 +353,12 @@ def vault_diagram(run, every: float = 0.1, w=5.0) -> Figure:
     fig = new_figure(*_size_for(xl, yl, w, extra_w=1.3))
     ax = fig.add_subplot()
     _scene(ax, [run], xl, yl)
-    out = getattr(run, "outcome", run.summary.get("outcome", ""))
+    out = str(getattr(run, "outcome", run.summary.get("outcome", ""))).replace("_", " ")
+    if getattr(run, "not_verified", None):      # as the report's verdict (docs/reports.md)
+        out += ", not verified"
     pole = pole_text(run)
     draw_vault(ax, run, every, shapes=shapes,
-               title=f"{_label(run)} — {str(out).replace('_', ' ')}"
+               title=f"{_label(run)} — {out}"
                      + (f"\n{pole}" if pole else ""))
     _legend_note(ax, every)
     return fig

@@ -76,16 +76,25 @@ def hand_tuned_baseline(run: Run):
         return None, "no problem file in the result: no hand-tuned baseline"
     if prob.torques is None:
         return None, "the problem has no [torques] profile: no hand-tuned baseline"
-    if run.kind in ("simulate", "problem") and _same_profile(run.torques, prob.torques,
-                                                            run.release_time_s):
-        x0 = run.initial_state()
-        pp = run.pole_properties
-        same_pole = pp is None or (math.isclose(pp.stiffness, prob.pole.stiffness) and
-                                   math.isclose(pp.length, prob.pole.length))
-        if same_pole and np.allclose(x0, prob.takeoff_state):
-            return None, "this result is the problem's hand-tuned technique itself"
+    if is_hand_tuned_of(run, prob):
+        return None, "this result is the problem's hand-tuned technique itself"
     return run_from_problem(prob, label="hand-tuned",
                             source=f"{run.source} (problem [torques])"), ""
+
+
+def is_hand_tuned_of(run: Run, prob) -> bool:
+    """Whether ``run`` is a simulation of problem ``prob``'s own [torques] profile with its
+    pole and take-off (the hand-tuned technique, whatever its label)."""
+    if prob is None or prob.torques is None or run.kind not in ("simulate", "problem"):
+        return False
+    if not _same_profile(run.torques, prob.torques, run.release_time_s):
+        return False
+    x0 = run.initial_state()
+    pp = run.pole_properties
+    same_pole = pp is None or (math.isclose(pp.stiffness, prob.pole.stiffness) and
+                               math.isclose(pp.length, prob.pole.length))
+    return bool(same_pole and x0 is not None and len(x0) == len(prob.takeoff_state)
+                and np.allclose(x0, prob.takeoff_state))
 
 
 # ============================================================================ robustness
@@ -189,8 +198,8 @@ def _within(c) -> bool:
 
 def robustness_sentence(rob: dict | None) -> str:
     """The robustness table in a few words: what the plan itself breaks, the largest loss among
-    the variations that stay valid within the limits, and how many are valid only by breaking a
-    limit, or not valid at all."""
+    the variations that stay valid within the limits, and how many reach the bar zone only by
+    breaking a limit, or are not valid at all."""
     if rob is None:
         return "Robustness was not computed (no torque profile or no problem to re-simulate)."
     cases = rob["cases"]
@@ -216,8 +225,8 @@ def robustness_sentence(rob: dict | None) -> str:
     if breaking:
         higher = [c for c in breaking if c["loss_m"] is not None and c["loss_m"] < -0.005]
         parts.append(f"{_count(breaking, 'variation')} of {len(cases)} "
-                     f"{'is' if len(breaking) == 1 else 'are'} valid only by breaking a limit of "
-                     "the problem ("
+                     f"{'reaches' if len(breaking) == 1 else 'reach'} the bar zone only by "
+                     "breaking a limit of the problem ("
                      + "; ".join(c["description"] for c in breaking) + ")"
                      + ("; a height above the plan that way is not a better plan"
                         if higher else "") + ".")
@@ -700,7 +709,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
             broken = c.get("limits_broken")
             res = c["outcome"].replace("_", " ")
             if broken and c["outcome"] == "valid":
-                res = "valid, breaks limits"
+                res = "breaks limits"   # a vault that breaks a limit is not called valid
             if broken:
                 more = f"; +{len(broken) - 2} more" if len(broken) > 2 else ""
                 lim_txt = f"<span class='bad'>breaks: {e('; '.join(broken[:2]))}{e(more)}</span>"
