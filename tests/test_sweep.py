@@ -273,6 +273,7 @@ def test_cli_sweep_both(swept, ref):
     md = (out / "summary.md").read_text()
     assert "**Best pole for this athlete: B = " in md and "Within 5 cm of the best" in md
     assert "B in [" in md
+    assert "Re-optimised, step by step in B (N m²): 2400 → 2525: " in md
     # the figure is byte-reproducible: rendered again from the table, the same bytes
     png = (out / "figures" / "height.png").read_bytes()
     again = figure_files(rep.sweep_figures(load_sweep(out), vaultopt.load_problem(out / "problem.toml")))
@@ -649,7 +650,7 @@ def test_height_map_and_summary(ref):
     assert a == b                                               # byte-reproducible
     md = rep.summary_md(t, ref)
     assert "**Best pole for this athlete: B = 2600 N m², L = 4.6 m -> 6.580 m**" in md
-    assert "B in [2600, 2600], L in [4.4, 4.6]" in md
+    assert "B = 2600 only, L in [4.4, 4.6]" in md
     assert "| kept | 6 | 1 | 5 | 5 throws the athlete back |" in md
     assert "| re-optimised | 6 | 4 | 2 | 2 throws the athlete back |" in md
 
@@ -676,3 +677,32 @@ def test_reason_of_a_conclusive_verdict_names_the_limit_its_closest_vault_misses
     assert rep.reason_of(open_) == "no valid vault found, not proven infeasible"
     back = dict(base, outcome="thrown_back", missed="throws the athlete back; " + proven["missed"])
     assert rep.reason_of(back) == "throws the athlete back"
+
+
+def test_summary_gives_each_step_not_a_line_through_a_peak(ref):
+    """The 1-D summary gives the height change between neighbouring grid values and where the
+    highest valid vault lies. A straight line through a peaked curve read as "the stiffness
+    hardly matters" (its slope near zero), and one through the points before an infeasible one
+    as "stiffer is better" (a new user's reading of the shipped stiffness sweep)."""
+    t = _fake_table()
+    axes = (t.axes[0],)
+    rows = []
+    for r in t.rows:
+        if r["pole.length"] == 4.4:
+            r = {k: v for k, v in r.items() if k != "pole.length"}
+            if r["technique"] == "reoptimised" and r["pole.stiffness"] == 2600.0:
+                r["peak_height_m"] = 6.62              # a peak: 6.500 -> 6.620, then not valid
+            rows.append(r)
+    md = rep.summary_md(sw.SweepTable(axes=axes, rows=sw.sort_rows(sw.Grid(axes), rows)), ref)
+    assert ("Re-optimised, step by step in B (N m²): 2400 → 2600: +0.120 m; "
+            "2600 → 2800: no valid vault at 2800.") in md
+    assert "B = 2600 only (1 of 3 points)" in md        # not "B in [2600, 2600]"
+    assert "straight line" not in md
+    # rising to the last value: the edge of the grid is said
+    for r in rows:
+        if r["pole.stiffness"] == 2800.0 and r["technique"] == "reoptimised":
+            r.update(converged=True, verified=True, outcome="valid", missed="",
+                     peak_height_m=6.70)
+    md = rep.summary_md(sw.SweepTable(axes=axes, rows=sw.sort_rows(sw.Grid(axes), rows)), ref)
+    assert "2600 → 2800: +0.080 m. Between grid values the height is not known" in md
+    assert "The best point lies on the edge of the grid in B: the optimum may lie beyond it" in md

@@ -315,7 +315,8 @@ def summary_md(table, base: Problem, files=()) -> str:
             L.append(f"The best point lies on the edge of the grid in {', '.join(edge)}: the "
                      "optimum may lie beyond it.")
         rows, ranges = near_best(table)
-        rng = ", ".join(f"{key_label(k, base)[0]} in [{_fmt(lo)}, {_fmt(hi)}]"
+        rng = ", ".join(f"{key_label(k, base)[0]} = {_fmt(lo)} only" if lo == hi else
+                        f"{key_label(k, base)[0]} in [{_fmt(lo)}, {_fmt(hi)}]"
                         for k, (lo, hi) in ranges.items())
         L.append("")
         L.append(f"Within 5 cm of the best ({best['peak_height_m'] - NEAR_BEST_M:.3f} m or "
@@ -370,9 +371,9 @@ def summary_md(table, base: Problem, files=()) -> str:
                 if not ok:
                     notes.append(f"{_TECH_WORD[t]}: {reason_of(r)}")
             L.append(f"| {_fmt(v)} | " + " | ".join(cells) + f" | {'; '.join(notes)} |")
-        slope = _slope(table, key)
-        if slope:
-            L += ["", slope]
+        steps = _steps(table, key)
+        if steps:
+            L += ["", steps]
         L += ["", "✗: not a valid vault (kept: the height of that failed vault; re-optimised: "
                   "of the closest vault found)."]
     bad = [r for r in table.rows if not sw.feasible(r)]
@@ -388,24 +389,29 @@ def summary_md(table, base: Problem, files=()) -> str:
     return "\n".join(L) + "\n"
 
 
-def _slope(table, key) -> str:
-    """What one step of the varied key is worth, from a straight line through the valid
-    re-optimised points."""
-    rows = [r for r in table.of("reoptimised") if sw.feasible(r)]
-    if len(rows) < 2:
+def _steps(table, key) -> str:
+    """What each step of the varied key is worth, re-optimised, from one grid value to the next
+    (no fitted line: a line through a peaked curve reads as "flat", and one through the points
+    before an infeasible one as "more is better")."""
+    vals = list(table.axes[varied_axes(table)[0]].values)
+    by = {r[key]: r for r in table.of("reoptimised")}
+    if sum(1 for v in vals if v in by and sw.feasible(by[v])) < 2:
         return ""
-    x = np.array([r[key] for r in rows])
-    y = np.array([r["peak_height_m"] for r in rows])
-    k = float(np.polyfit(x, y, 1)[0])
-    vals = np.array(table.axes[varied_axes(table)[0]].values)
-    step = float(np.median(np.abs(np.diff(vals))))
     sym, unit, _ = key_label(key)
-    fit = f"(a straight line through the {len(rows)} valid points)"
-    if key == "takeoff.vx":     # the athlete runs towards -x: more speed is a more negative vx
-        return (f"Re-optimised, {_fmt(step)} m/s more speed (vx {_fmt(step)} m/s more "
-                f"negative) is worth {-k * step:+.3f} m {fit}.")
-    return (f"Re-optimised, the height changes by {k * step:+.3f} m per step of {_fmt(step)}"
-            f"{' ' + unit if unit else ''} in {sym} {fit}.")
+    u = f" ({unit})" if unit else ""
+    steps = []
+    for a, b in zip(vals, vals[1:]):
+        ra, rb = by.get(a), by.get(b)
+        if ra is None or rb is None:
+            continue
+        if sw.feasible(ra) and sw.feasible(rb):
+            steps.append(f"{_fmt(a)} → {_fmt(b)}: {rb['peak_height_m'] - ra['peak_height_m']:+.3f} m")
+        elif sw.feasible(ra) or sw.feasible(rb):
+            steps.append(f"{_fmt(a)} → {_fmt(b)}: no valid vault at "
+                         f"{_fmt(b if sw.feasible(ra) else a)}")
+    more = (" (vx more negative: more speed)" if key == "takeoff.vx" else "")
+    return (f"Re-optimised, step by step in {sym}{u}{more}: " + "; ".join(steps) + ". Between "
+            "grid values the height is not known: the best value may lie between them.")
 
 
 def sweep_json(table, base: Problem, extra=None) -> dict:
