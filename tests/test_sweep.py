@@ -6,6 +6,7 @@ run the expensive sweep once per module.
 """
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -245,6 +246,8 @@ def test_cli_sweep_both(swept, ref):
     assert r.returncode == 0, r.stderr
     assert "%|" in r.stderr and "sweep" in r.stderr        # the tqdm bar, on stderr
     assert "best (reoptimised): pole.stiffness = " in r.stdout
+    near = next(ln for ln in r.stdout.splitlines() if ln.startswith("within 5 cm of the best: "))
+    assert not re.search(r"\[([^,]+), \1\]", near), near      # one value: "= X only"
     head = (out / "sweep.csv").read_text().splitlines()[0].split(",")
     assert head[:15] == ["pole.stiffness", "technique", "converged", "verified", "outcome",
                          "peak_height_m", "peak_x_m", "release_time_s", "work_fraction",
@@ -704,5 +707,5 @@ def test_summary_gives_each_step_not_a_line_through_a_peak(ref):
             r.update(converged=True, verified=True, outcome="valid", missed="",
                      peak_height_m=6.70)
     md = rep.summary_md(sw.SweepTable(axes=axes, rows=sw.sort_rows(sw.Grid(axes), rows)), ref)
-    assert "2600 → 2800: +0.080 m. Between grid values the height is not known" in md
+    assert "2600 → 2800: +0.080 m. Heights between grid values were not computed." in md
     assert "The best point lies on the edge of the grid in B: the optimum may lie beyond it" in md

@@ -151,5 +151,6 @@ def _report(table, prob, out):
               f"{best['peak_height_m']:.3f} m at x = {best['peak_x_m']:+.3f} m")
         _, ranges = near_best(table)
         print("within 5 cm of the best: " + ", ".join(
-            f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in ranges.items()))
+            f"{k} = {lo:g} only" if lo == hi else f"{k} in [{lo:g}, {hi:g}]"
+            for k, (lo, hi) in ranges.items()))
     print(f"wrote {out}/ (sweep.csv, sweep.json, summary.md, figures/, points/)")

@@ -398,7 +398,7 @@ def _steps(table, key) -> str:
     if sum(1 for v in vals if v in by and sw.feasible(by[v])) < 2:
         return ""
     sym, unit, _ = key_label(key)
-    u = f" ({unit})" if unit else ""
+    u = f" ({unit}{'; more negative is faster' if key == 'takeoff.vx' else ''})" if unit else ""
     steps = []
     for a, b in zip(vals, vals[1:]):
         ra, rb = by.get(a), by.get(b)
@@ -409,9 +409,8 @@ def _steps(table, key) -> str:
         elif sw.feasible(ra) or sw.feasible(rb):
             steps.append(f"{_fmt(a)} → {_fmt(b)}: no valid vault at "
                          f"{_fmt(b if sw.feasible(ra) else a)}")
-    more = (" (vx more negative: more speed)" if key == "takeoff.vx" else "")
-    return (f"Re-optimised, step by step in {sym}{u}{more}: " + "; ".join(steps) + ". Between "
-            "grid values the height is not known: the best value may lie between them.")
+    return (f"Re-optimised, step by step in {sym}{u}: " + "; ".join(steps)
+            + ". Heights between grid values were not computed.")
 
 
 def sweep_json(table, base: Problem, extra=None) -> dict:
