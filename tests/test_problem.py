@@ -198,6 +198,9 @@ CASES = [
     ("theta-list", "takeoff.theta", [0.0, 0.1], "takeoff.theta", "must have 1 element(s), one per joint (got 2)"),
     # NaN / inf
     ("nan", "takeoff.vx", float("nan"), "takeoff.vx", "must be finite (got nan)"),
+    # a take-off speed typed in km/h (-8.7 m/s = -31.3 km/h): an error, not a vault
+    ("kmh", "takeoff.vx", -31.3, "takeoff.vx", "a take-off speed of 31.3 m/s (takeoff.vx = -31.3, takeoff.vy = 1.2) is beyond any human"),
+    ("kmh-hint", "takeoff.vx", -31.3, "takeoff.vx", "(for -31.3 km/h write -8.69); the limit is 13 m/s"),
     ("inf", "pole.stiffness", float("inf"), "pole.stiffness", "must be finite (got inf)"),
     ("inf-torque", "torques.M1", [0.0, float("-inf"), 0.0], "torques.M1[1]", "must be finite (got -inf)"),
     ("nan-time", "torques.time", [0.0, float("nan"), 1.0], "torques.time[1]", "must be finite (got nan)"),
@@ -217,6 +220,7 @@ CASES = [
      "min must be <= max (got [3000.0, 2000.0])"),
     ("bounds-shape", "optimisation.speed_bounds", [8.0], "optimisation.speed_bounds", "must be an array [min, max]"),
     ("bounds-sign", "optimisation.speed_bounds", [-1.0, 9.0], "optimisation.speed_bounds[0]", "must be > 0"),
+    ("bounds-kmh", "optimisation.speed_bounds", [8.0, 31.0], "optimisation.speed_bounds[1]", "must be <= 13 (got 31.0)"),
     ("angle-bounds", "optimisation.angle_bounds", [0.0, 2.0], "optimisation.angle_bounds[1]", "must be < 1.5708"),
     ("length-bounds-chord", "optimisation.length_bounds", [4.0, 5.0], "optimisation.length_bounds",
      "lower bound 4.0 m is shorter than the take-off chord 4.2712 m"),

@@ -132,8 +132,10 @@ def test_walk_seed_and_parents(ref):
 
 
 def test_check_vary_validates_every_point(ref):
-    with pytest.raises(vaultopt.ProblemError, match="pole.stiffness: must be > 0"):
+    with pytest.raises(vaultopt.ProblemError, match="pole.stiffness: must be > 0") as e:
         sw.check_vary(ref, {"pole.stiffness": [2500.0, -1.0]})
+    # the bad value came from the sweep, not from the file: the point is named
+    assert str(e.value).startswith(f"{ref.path} at the sweep point pole.stiffness = -1: ")
     with pytest.raises(vaultopt.ProblemError, match="pole.stifness: unknown key"):
         sw.check_vary(ref, {"pole.stifness": [2500.0]})
 
@@ -656,6 +658,13 @@ def test_height_map_and_summary(ref):
     assert "B = 2600 only, L in [4.4, 4.6]" in md
     assert "| kept | 6 | 1 | 5 | 5 throws the athlete back |" in md
     assert "| re-optimised | 6 | 4 | 2 | 2 throws the athlete back |" in md
+    # the points without a valid vault, each reason in full (it was cut at 300 characters,
+    # before the words that say whether the verdict is proven)
+    long = ("no valid vault found, not proven infeasible: " + "x" * 400
+            + "; still shrinking when the search was stopped")
+    t.rows[-1]["missed"] = long
+    md = rep.summary_md(t, ref)
+    assert "## Points without a valid vault" in md and long in md
 
 
 def test_reason_of_a_conclusive_verdict_names_the_limit_its_closest_vault_misses():

@@ -8,3 +8,7 @@ GROUND_Y = 0.20  #: ground level (m above the origin, the pole tip in the box; d
 #: default bar zone (m): the peak may lie from above the back of the box (x = 0) to 0.80 m
 #: towards the mat (deviation D9)
 BAR_ZONE = (-0.80, 0.0)
+#: the largest take-off speed |(vx, vy)| a problem may give (m/s): above the fastest sprinters'
+#: top speed (12.4 m/s; the best vaulters take off at about 10 m/s), so that a speed typed in
+#: km/h (-31.3 for -8.7 m/s) is an error, not a vault
+MAX_TAKEOFF_SPEED = 13.0

@@ -17,7 +17,7 @@ import numpy as np
 
 from vaultopt.model.anthropometry import MODELS, segments_from_anthropometry
 from vaultopt.model.athlete import Chain, Segment
-from vaultopt.model.constants import GROUND_Y
+from vaultopt.model.constants import GROUND_Y, MAX_TAKEOFF_SPEED
 from vaultopt.model.pole import SPRING_PLACEMENTS, PoleProperties, Spring
 from vaultopt.model.pole_catalogue import (MAX_FLEX_RATIO, PoleCatalogue, flex_stiffness,
                                            grip_length)
@@ -210,6 +210,15 @@ def _parse_takeoff(d, n_segments: int) -> Takeoff:
         if abs(v) > 2 * math.pi:
             raise Bad(t.k(key), f"{v!r} rad is more than a full turn: angles are in radians "
                                 f"(for {v!r} degrees write {math.radians(v):.4f})")
+    speed = math.hypot(vx, vy)
+    if speed > MAX_TAKEOFF_SPEED:
+        kmh = (f" (for {vx!r} km/h write {vx / 3.6:.2f})"
+               if 5.0 <= speed / 3.6 <= MAX_TAKEOFF_SPEED else "")
+        raise Bad(t.k("vx"), f"a take-off speed of {speed:.1f} m/s (takeoff.vx = {vx!r}, "
+                             f"takeoff.vy = {vy!r}) is beyond any human: the best vaulters "
+                             f"take off at about 10 m/s, sprinters peak near 12.4 m/s. "
+                             f"Velocities are in m/s{kmh}; the limit is "
+                             f"{MAX_TAKEOFF_SPEED:g} m/s")
     return Takeoff(x, y, phi, theta, vx, vy, dphi, dtheta,
                    **{row.key: read_setting(t, row) for row in TAKEOFF})
 

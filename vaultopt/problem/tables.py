@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
-from vaultopt.model.constants import BAR_ZONE
+from vaultopt.model.constants import BAR_ZONE, MAX_TAKEOFF_SPEED
 from vaultopt.model.pole_catalogue import FLEX_LOAD_DEFAULT
 
 
@@ -134,7 +134,7 @@ OPTIMISATION = (
     S("free", (), kind="list", choices=FREE_PARAMETERS),
     S("stiffness_bounds", None, "N m^2", "bounds", rng=dict(gt=0)),
     S("length_bounds", None, "m", "bounds", rng=dict(gt=0)),
-    S("speed_bounds", None, "m/s", "bounds", rng=dict(gt=0)),
+    S("speed_bounds", None, "m/s", "bounds", rng=dict(gt=0, le=MAX_TAKEOFF_SPEED)),
     S("angle_bounds", None, "rad", "bounds", rng=dict(gt=-1.5707963267948966,
                                                     lt=1.5707963267948966)),
     S("spring_stiffness_bounds", None, "N/m", "bounds", rng=dict(gt=0)),

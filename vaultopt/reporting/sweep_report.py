@@ -378,10 +378,14 @@ def summary_md(table, base: Problem, files=()) -> str:
                   "of the closest vault found)."]
     bad = [r for r in table.rows if not sw.feasible(r)]
     if bad:
-        L += ["", "## Infeasible points", ""]
+        L += ["", "## Points without a valid vault", "",
+              "Kept: the problem's own torques, re-simulated, break a limit. Re-optimised: the "
+              "reason says whether no valid vault is proven (\"no vault meets every limit\", "
+              "the least violation no longer shrinking with a finer mesh) or only not found "
+              "(\"not proven infeasible\", \"stopped by the time limit\"). In full, as in "
+              "sweep.csv's `missed`:", ""]
         for r in bad:
             m = r["missed"] or r["status"]
-            m = m if len(m) <= 300 else m[:297] + "..."
             L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
                      f"({_TECH_WORD[r['technique']]}): {m}")
     if files:

@@ -62,6 +62,7 @@ import numpy as np
 from vaultopt.problem.keys import get_key, set_keys
 from vaultopt.problem.parse import problem_from_dict
 from vaultopt.problem.types import Problem
+from vaultopt.problem.validate import ProblemError
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.optimise import OptimiseResult, optimise
 from vaultopt.solve.simulate import SimResult
@@ -248,8 +249,18 @@ def _dist(a, b) -> int:
 
 def point_problems(base: Problem, grid: Grid) -> dict:
     """The problem of every point (validated up front: a value the problem format rejects is a
-    ProblemError naming the key before anything runs)."""
-    return {idx: set_keys(base, grid.values(idx)) for idx in grid.points}
+    ProblemError naming the point and the key before anything runs: the bad value came from
+    ``vary``, not from the file)."""
+    out = {}
+    for idx in grid.points:
+        vals = grid.values(idx)
+        try:
+            out[idx] = set_keys(base, vals)
+        except ProblemError as exc:
+            at = ", ".join(f"{k} = {v:g}" for k, v in vals.items())
+            raise ProblemError(f"{exc.file} at the sweep point {at}", exc.key,
+                               exc.reason) from None
+    return out
 
 
 # ============================================================================ one point
