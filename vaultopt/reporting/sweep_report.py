@@ -283,7 +283,7 @@ def _thing(table) -> str:
 
 def summary_md(table, base: Problem, files=()) -> str:
     """summary.md: the best point, what is within 5 cm of it, kept against re-optimised, the
-    infeasible points and their reasons, in words."""
+    points without a valid vault and their reasons, in words."""
     keys = table.keys
     L = [f"# Sweep of {base.name}: {' × '.join(keys)}", ""]
     for a in table.axes:
