@@ -655,6 +655,9 @@ def test_height_map_and_summary(ref):
     assert a == b                                               # byte-reproducible
     md = rep.summary_md(t, ref)
     assert "**Best pole for this athlete: B = 2600 N m², L = 4.6 m -> 6.580 m**" in md
+    # the peak at -0.010 m is where the bar-zone limit holds it, said in words
+    assert ("peak at x = -0.010 m (held there by the bar-zone limit, 1 cm inside its end "
+            "towards the box)") in md
     assert "B = 2600 only, L in [4.4, 4.6]" in md
     assert "| kept | 6 | 1 | 5 | 5 throws the athlete back |" in md
     assert "| re-optimised | 6 | 4 | 2 | 2 throws the athlete back |" in md

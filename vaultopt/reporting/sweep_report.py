@@ -29,6 +29,7 @@ from vaultopt.reporting.figures import COLORS, figure_files, new_figure, styled
 from vaultopt.results.store import dumps_json
 from vaultopt.results.sweep_store import SweepStore
 from vaultopt.solve import sweep as sw
+from vaultopt.solve.collocation import BAR_MARGIN
 from vaultopt.solve.optimise import PROVEN_WORDS
 
 #: within this of the best height (m), a point is "within 5 cm of the best"
@@ -305,7 +306,8 @@ def summary_md(table, base: Problem, files=()) -> str:
         vals = ", ".join(_value_text(k, best[k], base) for k in keys)
         L.append(f"**Best {_thing(table)} for this athlete: {vals} -> {best['peak_height_m']:.3f} m** "
                  f"(peak CoM height above ground, {_TECH_WORD[best['technique']]}, "
-                 f"re-simulated; peak at x = {best['peak_x_m']:+.3f} m, release at "
+                 f"re-simulated; peak at x = {best['peak_x_m']:+.3f} m{_at_margin(best, base)}, "
+                 f"release at "
                  f"{best['release_time_s']:.3f} s, work {best['work_fraction']:.1%} of the "
                  f"take-off energy; `{best['result_dir']}`).")
         edge = [key_label(a.key, base)[0] for a in table.axes
@@ -391,6 +393,18 @@ def summary_md(table, base: Problem, files=()) -> str:
     if files:
         L += ["", "Files: " + ", ".join(f"`{f}`" for f in files) + "."]
     return "\n".join(L) + "\n"
+
+
+def _at_margin(row, base: Problem) -> str:
+    """Words for a peak where the optimiser holds it, 1 cm inside an end of the bar zone
+    (``BAR_MARGIN``): the bar zone's limit is binding there, it is not a chosen position."""
+    lim = base.limits
+    for end, words in ((lim.bar_x_max - BAR_MARGIN, "towards the box"),
+                       (lim.bar_x_min + BAR_MARGIN, "towards the mat")):
+        if abs(row["peak_x_m"] - end) < 5e-4:
+            return (f" (held there by the bar-zone limit, {BAR_MARGIN * 100:.0f} cm inside "
+                    f"its end {words})")
+    return ""
 
 
 def _steps(table, key) -> str:
