@@ -350,3 +350,16 @@ def test_what_the_model_leaves_out_matches_the_run():
     lossy = replace(problem, takeoff=replace(problem.takeoff, energy_loss=0.1))
     items = rp.simplifications(rn.run_from_problem(lossy, label="lossy"))
     assert "The plant takes 10 %" in items[0] and "No energy is lost" not in items[0]
+
+
+def test_the_headline_height_says_it_is_not_the_bar(alt):
+    """Under the headline height (the CoM's peak, 6.61 m for the reference optimum) the report
+    says which bar the whole body clears with the posture frozen (4.56 m): a new user read the
+    6.61 m and its decathlon points as the bar cleared, the "Over the bar" section being far
+    below it."""
+    run = rn.load_run(ROOT / "results" / "reijne2016")
+    bar = run.summary["bar_clearance"]["bar_height_m"]
+    html = rp.report_html(run, [alt], None, phase_events(run), _cheap_figs([run, alt]))
+    head = html.split("<div class='headline'>", 1)[1].split("Decathlon points", 1)[0]
+    assert f"the whole body clears {bar:.2f} m (Over the bar)" in head
+    assert run.peak_height_m - bar > 1.0            # the two are metres apart

@@ -543,6 +543,19 @@ def pole_paragraphs_html(summary: dict) -> list[str]:
     return out
 
 
+def _bar_words(run: Run) -> str:
+    """Under the headline height: the bar the whole body clears with the posture frozen
+    (the CoM's peak is metres above it; "Over the bar" has the table), or ""."""
+    bc = run.summary.get("bar_clearance") if isinstance(run.summary, dict) else None
+    if not bc or not bc.get("points"):
+        return ""
+    h = bc.get("bar_height_m")
+    if h is not None and math.isfinite(h):
+        return (f"; not the bar: with the posture frozen after release the whole body clears "
+                f"{h:.2f} m (Over the bar)")
+    return "; not the bar: with the posture frozen the whole body clears none (Over the bar)"
+
+
 def clearance_html(run: Run) -> list[str]:
     """The bar every body point clears with the posture frozen after release
     (``model.flight.bar_clearance``, in the run's summary), as a short table."""
@@ -638,7 +651,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
     parts.append("<div class='headline'>"
                  f"<div>Predicted height<br><span class='big'>{hv} m</span><br>"
                  f"<span class='small'>highest point of the centre of mass above the ground"
-                 f"</span></div>"
+                 f"{_bar_words(run)}</span></div>"
                  f"<div>Decathlon points<br><span class='big'>{pts if pts is not None else '—'}"
                  f"</span><br><span class='small'>"
                  + (f"IAAF table for {hv} m" if pts is not None
