@@ -553,7 +553,8 @@ def _bar_words(run: Run) -> str:
     if h is not None and math.isfinite(h):
         return (f"; not the bar: with the posture frozen after release the whole body clears "
                 f"{h:.2f} m (Over the bar)")
-    return "; not the bar: with the posture frozen the whole body clears none (Over the bar)"
+    return ("; not the bar: with the posture frozen after release the whole body clears no "
+            "bar in the bar zone (Over the bar)")
 
 
 def clearance_html(run: Run) -> list[str]:
