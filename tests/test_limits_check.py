@@ -173,6 +173,20 @@ def test_a_simulated_vault(problem):
     assert {v.key for v in found} <= set(limit_keys(problem.n_joints))
 
 
+def test_a_simulation_carries_the_limits_it_breaks(problem):
+    """Every workflow simulation carries the limits its vault breaks (summary
+    ``limits_broken``): the reference's hand-tuned vault is "valid" (towards the mat, over the
+    bar zone) yet its wrist turns faster than the 10 rad/s limit, read here straight off its
+    trajectory, not through check_limits; a new user saw it called "valid" everywhere."""
+    sim = wf.simulate_problem(problem)
+    assert sim.outcome == "valid"
+    words = sim.summary["limits_broken"]
+    assert words == [v.words for v in check_limits(problem, sim, problem.torques, VERIFY_REL)]
+    fastest = float(np.max(np.abs(sim.columns["dbeta_radps"])))
+    assert fastest > problem.limits.omega_max * (1 + VERIFY_REL)         # 14.9 rad/s
+    assert any(w.startswith("wrist angular velocity") for w in words)
+
+
 # ------------------------------------------------------------------ the shipped results
 ALL_SHIPPED = sorted(p.parent.name for p in (ROOT / "results").glob("*/optimal_problem.toml"))
 

@@ -363,3 +363,21 @@ def test_the_headline_height_says_it_is_not_the_bar(alt):
     head = html.split("<div class='headline'>", 1)[1].split("Decathlon points", 1)[0]
     assert f"the whole body clears {bar:.2f} m (Over the bar)" in head
     assert run.peak_height_m - bar > 1.0            # the two are metres apart
+
+
+def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
+    """The reference's hand-tuned vault is valid (towards the mat, over the bar zone) but
+    breaks four limits of the problem: the comparison and the report's verdict say so (they
+    called it "valid vault", and "14 cm higher than hand-tuned" compared an optimum within the
+    limits with a vault beyond them without a word)."""
+    hand = rn.run_from_problem(problem, label="hand-tuned")
+    assert hand.valid and len(hand.limits_broken) == 4
+    assert hand.breaks_limits.startswith("breaks 4 limits of the problem: ")
+    opt = rn.load_run(ROOT / "results" / "reijne2016", label="optimal")
+    assert opt.breaks_limits is None                      # an optimum: verified instead
+    assert any(w.startswith("hand-tuned is a valid vault but breaks 4 limits")
+               for w in cmp.differences(opt, hand))
+    html = rp.report_html(hand, [opt], None, phase_events(hand), _cheap_figs([hand, opt]))
+    assert "valid vault, breaks limits" in html and "valid vault</span>" not in html
+    html = rp.report_html(opt, [hand], None, phase_events(opt), _cheap_figs([opt, hand]))
+    assert "hand-tuned is a valid vault but breaks 4 limits of the problem" in html

@@ -721,3 +721,17 @@ def test_summary_gives_each_step_not_a_line_through_a_peak(ref):
     md = rep.summary_md(sw.SweepTable(axes=axes, rows=sw.sort_rows(sw.Grid(axes), rows)), ref)
     assert "2600 → 2800: +0.080 m. Heights between grid values were not computed." in md
     assert "The best point lies on the edge of the grid in B: the optimum may lie beyond it" in md
+
+
+def test_a_kept_vault_beyond_the_limits_says_so(ref):
+    """The problem's own (hand-tuned) torques give a valid vault at the reference point, but
+    break four limits of the problem: the kept row says so in ``missed`` (it was empty: "valid"
+    read as a vault within the athlete's limits), and the summary lists it."""
+    t = vaultopt.sweep(ref, vary={"takeoff.vx": [-8.7, -8.6]}, technique="kept", workers=0)
+    row = next(r for r in t.rows if r["takeoff.vx"] == -8.7)
+    assert row["converged"] is True and row["outcome"] == "valid"
+    assert row["missed"].startswith("valid vault, breaks limits of the problem: wrist torque rate")
+    md = rep.summary_md(t, ref)
+    assert "## Valid vaults that break limits of the problem" in md
+    assert "| -8.7 | 6.472 | kept: valid, breaks limits (below) |" in md
+    assert "a valid vault that breaks 4 limits of the problem (below)." in md   # the best

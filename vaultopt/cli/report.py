@@ -75,7 +75,8 @@ def cmd_export(a) -> int:
     pts = r.decathlon_points
     print(f"{r.label}: {peak}, {'no' if pts is None else pts} decathlon points, "
           f"{r.outcome.replace('_', ' ')}"
-          + (f", NOT verified ({r.not_verified})" if r.not_verified else ""))
+          + (f", NOT verified ({r.not_verified})" if r.not_verified else "")
+          + (f", but it {r.breaks_limits}" if r.breaks_limits else ""))
     names = ", ".join(f"{ex.safe_name(x.label)}_technique.csv" for x in runs)
     print(f"wrote {out}/ (report.html, {names}, events, figures/"
           f"{', animation.gif' if not a.no_animation else ''}) in "

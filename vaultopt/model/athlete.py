@@ -69,6 +69,13 @@ def joint_name(proximal: str, distal: str) -> str:
     return _JOINT_BY_SEGMENTS.get((proximal, distal), f"{proximal}-{distal}")
 
 
+def joint_names(segments) -> list[str]:
+    """The joints of a chain of segments, in torque order: joint k-1 is driven by M<k>, the
+    wrist first, then one per pair of neighbouring segments."""
+    segs = tuple(segments)
+    return ["wrist"] + [joint_name(a.name, b.name) for a, b in zip(segs[:-1], segs[1:])]
+
+
 class Chain:
     """Symbolic kinematics and TMT dynamics of a planar open chain hanging from the hands
     (thesis 4.3-4.4; notation in the module docstring).
@@ -87,8 +94,7 @@ class Chain:
         self.nq = self.n_seg + 2
         self.total_mass = sum(s.mass for s in self.segments)
         #: joint k-1 is driven by the torque M<k>: the wrist, then one per pair of segments
-        self.joint_names = ["wrist"] + [joint_name(a.name, b.name) for a, b in
-                                        zip(self.segments[:-1], self.segments[1:])]
+        self.joint_names = joint_names(self.segments)
 
     # -- kinematics ------------------------------------------------------------------------
     def angles(self, q):

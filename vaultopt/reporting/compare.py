@@ -379,6 +379,8 @@ def differences(a: Run, b: Run) -> list[str]:
             out.append(f"{r.label} is not a valid vault: {why} (no decathlon points)")
         elif r.not_verified:
             out.append(f"{r.label} is not verified: {r.not_verified}")
+        elif r.breaks_limits:
+            out.append(f"{r.label} is a valid vault but {r.breaks_limits}")
     xa, xb = a.peak_x_m, b.peak_x_m
     if xa is not None and xb is not None and abs(xa - xb) >= 0.01:
         dx = xa - xb

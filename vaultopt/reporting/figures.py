@@ -356,6 +356,8 @@ def vault_diagram(run, every: float = 0.1, w=5.0) -> Figure:
     out = str(getattr(run, "outcome", run.summary.get("outcome", ""))).replace("_", " ")
     if getattr(run, "not_verified", None):      # as the report's verdict (docs/reports.md)
         out += ", not verified"
+    elif getattr(run, "breaks_limits", None):
+        out += ", breaks limits"
     pole = pole_text(run)
     draw_vault(ax, run, every, shapes=shapes,
                title=f"{_label(run)} — {out}"

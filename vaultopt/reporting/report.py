@@ -32,7 +32,6 @@ from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
 from vaultopt.reporting.text import dominant_sense, num, plant_words, senses, torque_words
-from vaultopt.solve.limits_check import VERIFY_REL, check_limits
 from vaultopt.solve.robust import perturbed_profile, scenarios
 from vaultopt.solve.workflows import simulate_problem
 
@@ -142,8 +141,7 @@ def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | N
         px = s.summary.get("peak_x_m") if s.released else None
         return dict(peak_height_m=float(h) if s.released else None, outcome=s.outcome,
                     reason=s.reason, release_time_s=float(s.release_time), peak_x_m=px,
-                    limits_broken=[v.words for v in check_limits(run.problem, s, torques=p,
-                                                                    rel=VERIFY_REL)])
+                    limits_broken=list(s.summary["limits_broken"]))
 
     # the plan as planned: released when the stored vault was (for an optimiser's result its
     # release time T). By the chord criterion the release falls a fraction of a microsecond
@@ -314,6 +312,9 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
         elif r.not_verified:
             out.append(f"{html.escape(r.label)} is not verified: "
                        f"{html.escape(r.not_verified)}.")
+        elif r.breaks_limits:
+            out.append(f"{html.escape(r.label)} is a valid vault but "
+                       f"{html.escape(r.breaks_limits)}.")
     ch, lb = setup_change(a, b), html.escape(b.label)
     if "pole" in ch:
         p = ch["pole"]
@@ -648,6 +649,11 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
     if nv:
         solver += (f"<br><span class='small bad'>NOT verified: {e(nv)}; the height is the "
                    "re-simulated vault's, not an achieved one</span>")
+    bl = run.breaks_limits       # a valid hand-tuned vault beyond the problem's limits
+    if bl:
+        solver += (f"<br><span class='small bad'>It {e(bl)}: not a vault within the athlete's "
+                   "limits</span>")
+        nv = bl
     hv = _fmt(h, ".2f")
     parts.append("<div class='headline'>"
                  f"<div>Predicted height<br><span class='big'>{hv} m</span><br>"
@@ -659,7 +665,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                     else e(f"none: {run.decathlon_points_reason}"))
                  + "</span></div>"
                  f"<div>Verdict<br><span class='big {'ok' if valid and not nv else 'bad'}'>"
-                 f"{('valid vault, not verified' if nv else 'valid vault') if valid else e(out_txt)}"
+                 f"{(('valid vault, breaks limits' if bl else 'valid vault, not verified') if nv else 'valid vault') if valid else e(out_txt)}"
                  "</span><br>"
                  f"<span class='small'>peak at {_fmt(run.peak_x_m, '+.2f')} m (bar zone "
                  f"{num(bz[0], '.2f')} to {num(bz[1], '.2f')} m); release "

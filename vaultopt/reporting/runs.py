@@ -121,6 +121,28 @@ class Run:
         return self.outcome == "valid"
 
     @property
+    def limits_broken(self) -> list[str]:
+        """The limits of the problem a simulated vault (a hand-tuned technique: ``vaultopt
+        simulate``, a problem file simulated on the fly) breaks at any instant, in words;
+        [] for an optimiser's result (its own check is :attr:`not_verified`) and for a file
+        that predates the key."""
+        if self.kind == "optimise":
+            return []
+        return list(self.summary.get("limits_broken") or [])
+
+    @property
+    def breaks_limits(self) -> str | None:
+        """A valid simulated vault that breaks limits of the problem, in words (None
+        otherwise): it releases towards the mat and peaks over the bar zone, but it is not a
+        vault the athlete could do within the problem's strength and range limits."""
+        b = self.limits_broken
+        if not self.valid or not b:
+            return None
+        more = f" and {len(b) - 2} more" if len(b) > 2 else ""
+        return (f"breaks {len(b)} limit{'s' if len(b) > 1 else ''} of the problem: "
+                + "; ".join(b[:2]) + more)
+
+    @property
     def not_verified(self) -> str | None:
         """Why an optimiser's result is not verified, in words (None when it is, or when the
         run is no optimiser result or its file predates the key): a valid vault the

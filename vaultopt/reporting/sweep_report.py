@@ -309,7 +309,10 @@ def summary_md(table, base: Problem, files=()) -> str:
                  f"re-simulated; peak at x = {best['peak_x_m']:+.3f} m{_at_margin(best, base)}, "
                  f"release at "
                  f"{best['release_time_s']:.3f} s, work {best['work_fraction']:.1%} of the "
-                 f"take-off energy; `{best['result_dir']}`).")
+                 f"take-off energy; `{best['result_dir']}`)"
+                 + (f": a valid vault that breaks {_n_broken(best)} limit"
+                    f"{'s' if _n_broken(best) > 1 else ''} of the problem (below)."
+                    if _n_broken(best) else "."))
         edge = [key_label(a.key, base)[0] for a in table.axes
                 if len(a.values) > 1 and best[a.key] in (a.values[0], a.values[-1])]
         if edge:
@@ -332,8 +335,11 @@ def summary_md(table, base: Problem, files=()) -> str:
                 at = ", ".join(_value_text(k, kb[k], base) for k in keys)
                 same = next((r for r in table.of("reoptimised")
                              if all(r[k] == kb[k] for k in keys) and sw.feasible(r)), None)
+                nb = _n_broken(kb)
                 L.append(f"With the technique kept (the problem's own torques) the best is "
                          f"{kb['peak_height_m']:.3f} m, at {at}"
+                         + (f", a valid vault that breaks {nb} limit{'s' if nb > 1 else ''} of "
+                            "the problem (below)" if nb else "")
                          + (f"; re-optimised there: {same['peak_height_m']:.3f} m "
                             f"({same['peak_height_m'] - kb['peak_height_m']:+.3f} m)"
                             if same is not None else "") + ".")
@@ -372,16 +378,27 @@ def summary_md(table, base: Problem, files=()) -> str:
                 cells.append((f"{h:.3f}" if math.isfinite(h) else "–") + ("" if ok else " ✗"))
                 if not ok:
                     notes.append(f"{_TECH_WORD[t]}: {reason_of(r)}")
+                elif _n_broken(r):
+                    notes.append(f"{_TECH_WORD[t]}: valid, breaks limits (below)")
             L.append(f"| {_fmt(v)} | " + " | ".join(cells) + f" | {'; '.join(notes)} |")
         steps = _steps(table, key)
         if steps:
             L += ["", steps]
         L += ["", "✗: not a valid vault (kept: the height of that failed vault; re-optimised: "
                   "of the closest vault found)."]
+    beyond = [r for r in table.rows if sw.feasible(r) and _n_broken(r)]
+    if beyond:
+        L += ["", "## Valid vaults that break limits of the problem", "",
+              "They release towards the mat and peak over the bar zone, but the torques break a "
+              "strength or range limit of the problem at some instant (the problem's own, "
+              "hand-tuned torques were not tuned to these limits):", ""]
+        for r in beyond:
+            L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
+                     f"({_TECH_WORD[r['technique']]}): {r['missed'].split(': ', 1)[1]}")
     bad = [r for r in table.rows if not sw.feasible(r)]
     if bad:
         L += ["", "## Points without a valid vault", "",
-              "Kept: the problem's own torques, re-simulated, break a limit. Re-optimised: the "
+              "Kept: the problem's own torques, re-simulated, give no valid vault. Re-optimised: the "
               "reason says whether no valid vault is proven (\"no vault meets every limit\", "
               "the least violation no longer shrinking with a finer mesh) or only not found "
               "(\"not proven infeasible\", \"stopped by the time limit\"). In full, as in "
@@ -393,6 +410,13 @@ def summary_md(table, base: Problem, files=()) -> str:
     if files:
         L += ["", "Files: " + ", ".join(f"`{f}`" for f in files) + "."]
     return "\n".join(L) + "\n"
+
+
+def _n_broken(row) -> int:
+    """How many limits a valid kept vault breaks (its ``missed`` words; 0 otherwise)."""
+    m = row.get("missed") or ""
+    pre = "valid vault, breaks limits of the problem: "
+    return len(m[len(pre):].split("; ")) if sw.feasible(row) and m.startswith(pre) else 0
 
 
 def _at_margin(row, base: Problem) -> str:

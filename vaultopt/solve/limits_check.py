@@ -48,13 +48,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from vaultopt.model.athlete import joint_names
 from vaultopt.model.constants import G, GROUND_Y
 from vaultopt.model.flight import peak
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.model.vault import state_names
 from vaultopt.problem.tables import limit_words
 from vaultopt.problem.types import Problem
-from vaultopt.solve import workflows as wf
 
 #: relative tolerance of every check
 REL_TOL = 1e-6
@@ -167,7 +167,7 @@ def check_limits(problem: Problem, sim, torques: TorqueProfile | None = None,
     c = sim.columns
     t = np.asarray(c["time_s"], float)
     nu = problem.n_joints
-    names = wf.model_for(problem).joint_names
+    names = joint_names(problem.athlete.segments)
     speeds = ["dbeta_radps"] + state_names(nu)[nu + 2 + 3:]   # wrist, then d theta_j
     out: list[Violation] = []
 

@@ -585,8 +585,10 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
     if init is None:
         sim0 = run.simulate()
         guess = (sim0.columns, problem.torques, float(sim0.release_time))
-        log.info(f"initial guess: hand-tuned profile simulated ({sim0.outcome}, "
-                 f"peak {sim0.summary['peak_height_m']:.3f} m, release {guess[2]:.3f} s)")
+        nb = len(sim0.summary.get("limits_broken") or [])
+        log.info(f"initial guess: hand-tuned profile simulated ({sim0.outcome}"
+                 + (f", breaks {nb} limit{'s' if nb > 1 else ''} of the problem" if nb else "")
+                 + f", peak {sim0.summary['peak_height_m']:.3f} m, release {guess[2]:.3f} s)")
     else:
         guess = tuple(init)
         log.info(f"initial guess: previous result (release {guess[2]:.3f} s)")

@@ -424,6 +424,9 @@ def make_row(grid: Grid, pr: PointResult, problem: Problem) -> dict:
         ok = sim.outcome == "valid"
         what = _outcome_words(sim.outcome, _f(sim.summary.get("peak_x_m")), problem)
         missed = "" if ok else f"{what}: {sim.reason}"
+        broken = sim.summary.get("limits_broken") or []
+        if ok and broken:             # valid, but beyond the athlete's limits: said in words
+            missed = "valid vault, breaks limits of the problem: " + "; ".join(broken)
         row.update(converged=ok, verified=None, status="simulated", missed=missed,
                    release_time_s=float(sim.release_time) if sim.released else math.nan,
                    iterations=0)

@@ -14,6 +14,7 @@ from vaultopt.model.pole import PoleProperties, PoleSolver, Spring
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.model.vault import VaultModel
 from vaultopt.problem.types import Problem, Simulation
+from vaultopt.solve.limits_check import VERIFY_REL, check_limits
 from vaultopt.solve.simulate import SimResult, Simulator
 
 
@@ -65,14 +66,21 @@ def simulate_problem(problem: Problem, torques: TorqueProfile | None = None,
     Returns
     -------
     SimResult
+        Its ``summary["limits_broken"]``: the limits of ``problem.limits`` the simulated vault
+        breaks at any instant, in words (:func:`vaultopt.solve.limits_check.check_limits` at
+        the verification's tolerance), so that a hand-tuned vault that is "valid" (it releases
+        towards the mat and peaks over the bar zone) but breaks a strength limit says so.
     """
     prof = torques if torques is not None else problem.torques
     s = settings or problem.simulation
     if changes:
         s = dataclasses.replace(s, **changes)
-    return simulator_for(problem).run(pole or problem.pole,
-                                      problem.takeoff_state if x0 is None else x0,
-                                      prof, s, bar_zone(problem))
+    sim = simulator_for(problem).run(pole or problem.pole,
+                                     problem.takeoff_state if x0 is None else x0,
+                                     prof, s, bar_zone(problem))
+    sim.summary["limits_broken"] = [v.words for v in check_limits(problem, sim, torques=prof,
+                                                                  rel=VERIFY_REL)]
+    return sim
 
 
 def pole_calculator(stiffness, length, chord, moment, axial_stiffness=None,
