@@ -735,3 +735,10 @@ def test_a_kept_vault_beyond_the_limits_says_so(ref):
     assert "## Valid vaults that break limits of the problem" in md
     assert "| -8.7 | 6.472 | kept: valid, breaks limits (below) |" in md
     assert "a valid vault that breaks 4 limits of the problem (below)." in md   # the best
+    # a kept vault that is not valid names the limits it breaks too (B 2222: 35 % work)
+    t = vaultopt.sweep(ref, vary={"pole.stiffness": [2222.0]}, technique="kept", workers=0)
+    (row,) = t.rows
+    assert row["missed"].startswith("peak beyond the bar zone: ")
+    assert "; it also breaks limits of the problem: " in row["missed"]
+    assert "positive joint work" in row["missed"]
+    assert rep.reason_of(row) == "peak beyond the bar zone"

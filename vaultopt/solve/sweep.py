@@ -427,6 +427,8 @@ def make_row(grid: Grid, pr: PointResult, problem: Problem) -> dict:
         broken = sim.summary.get("limits_broken") or []
         if ok and broken:             # valid, but beyond the athlete's limits: said in words
             missed = "valid vault, breaks limits of the problem: " + "; ".join(broken)
+        elif broken:
+            missed += "; it also breaks limits of the problem: " + "; ".join(broken)
         row.update(converged=ok, verified=None, status="simulated", missed=missed,
                    release_time_s=float(sim.release_time) if sim.released else math.nan,
                    iterations=0)
