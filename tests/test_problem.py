@@ -198,6 +198,10 @@ CASES = [
     ("theta-list", "takeoff.theta", [0.0, 0.1], "takeoff.theta", "must have 1 element(s), one per joint (got 2)"),
     # NaN / inf
     ("nan", "takeoff.vx", float("nan"), "takeoff.vx", "must be finite (got nan)"),
+    # a stiffness typed in kN m^2, a run-up typed with the wrong sign: errors, not vaults
+    # (they ran: a result of nan; a vault with a peak power of -2822 W)
+    ("kN", "pole.stiffness", 2.522, "pole.stiffness", "2.522 N m^2 is far below any vaulting pole's (about 1000-6000 N m^2; at least 100 here): the stiffness is in N m^2 (for 2.522 kN m^2 write 2522)"),
+    ("vx-sign", "takeoff.vx", 8.7, "takeoff.vx", "must be < 0 (got 8.7): the athlete runs towards the mat, along -x (docs/model.md); for a run-up of 8.7 m/s write -8.7"),
     # a take-off speed typed in km/h (-8.7 m/s = -31.3 km/h): an error, not a vault
     ("kmh", "takeoff.vx", -31.3, "takeoff.vx", "a take-off speed of 31.3 m/s (takeoff.vx = -31.3, takeoff.vy = 1.2) is beyond any human"),
     ("kmh-hint", "takeoff.vx", -31.3, "takeoff.vx", "(for -31.3 km/h write -8.69); the limit is 13 m/s"),

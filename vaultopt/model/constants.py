@@ -12,3 +12,7 @@ BAR_ZONE = (-0.80, 0.0)
 #: top speed (12.4 m/s; the best vaulters take off at about 10 m/s), so that a speed typed in
 #: km/h (-31.3 for -8.7 m/s) is an error, not a vault
 MAX_TAKEOFF_SPEED = 13.0
+#: the smallest bending stiffness B = EI a problem's pole may have (N m^2): vaulting poles are
+#: about 1000-6000 N m^2, so that a stiffness typed in kN m^2 (2.522) is an error, not a vault
+#: of nan (a pole that folds at once)
+MIN_POLE_STIFFNESS = 100.0

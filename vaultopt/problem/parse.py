@@ -17,7 +17,7 @@ import numpy as np
 
 from vaultopt.model.anthropometry import MODELS, segments_from_anthropometry
 from vaultopt.model.athlete import Chain, Segment
-from vaultopt.model.constants import GROUND_Y, MAX_TAKEOFF_SPEED
+from vaultopt.model.constants import GROUND_Y, MAX_TAKEOFF_SPEED, MIN_POLE_STIFFNESS
 from vaultopt.model.pole import SPRING_PLACEMENTS, PoleProperties, Spring
 from vaultopt.model.pole_catalogue import (MAX_FLEX_RATIO, PoleCatalogue, flex_stiffness,
                                            grip_length)
@@ -166,7 +166,13 @@ def _pole_stiffness(t: Table, c: dict, given: set) -> tuple[float, str]:
                                         "(N m^2), or instead the flex test pole.flex and "
                                         "pole.flex_span (pole.flex_load: 50 lbf by default)"
                       + hint)
-        return t.number("stiffness", gt=0), "given"
+        B = t.number("stiffness", gt=0)
+        if B < MIN_POLE_STIFFNESS:
+            raise Bad("pole.stiffness", f"{B!r} N m^2 is far below any vaulting pole's "
+                                        f"(about 1000-6000 N m^2; at least "
+                                        f"{MIN_POLE_STIFFNESS:g} here): the stiffness is in "
+                                        f"N m^2 (for {B!r} kN m^2 write {B * 1000:g})")
+        return B, "given"
     if "stiffness" in t:
         raise Bad("pole.flex", "not allowed together with pole.stiffness: give the bending "
                                "stiffness, or the flex test it is computed from, not both")
@@ -210,6 +216,10 @@ def _parse_takeoff(d, n_segments: int) -> Takeoff:
         if abs(v) > 2 * math.pi:
             raise Bad(t.k(key), f"{v!r} rad is more than a full turn: angles are in radians "
                                 f"(for {v!r} degrees write {math.radians(v):.4f})")
+    if not vx < 0:
+        raise Bad(t.k("vx"), f"must be < 0 (got {vx!r}): the athlete runs towards the mat, "
+                             f"along -x (docs/model.md)"
+                  + (f"; for a run-up of {vx!r} m/s write {-vx!r}" if vx > 0 else ""))
     speed = math.hypot(vx, vy)
     if speed > MAX_TAKEOFF_SPEED:
         kmh = (f" (for {vx!r} km/h write {vx / 3.6:.2f})"
