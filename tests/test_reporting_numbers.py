@@ -381,3 +381,5 @@ def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
     assert "valid vault, breaks limits" in html and "valid vault</span>" not in html
     html = rp.report_html(opt, [hand], None, phase_events(opt), _cheap_figs([opt, hand]))
     assert "hand-tuned is a valid vault but breaks 4 limits of the problem" in html
+    # the release times in ms, as the difference ("3 ms later (0.92 s against 0.92 s)")
+    assert "3 ms later</b> (921 ms after take-off against 918 ms)" in html

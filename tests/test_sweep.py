@@ -136,8 +136,9 @@ def test_check_vary_validates_every_point(ref):
         sw.check_vary(ref, {"pole.stiffness": [2500.0, -1.0]})
     # the bad value came from the sweep, not from the file: the point is named
     assert str(e.value).startswith(f"{ref.path} at the sweep point pole.stiffness = -1: ")
-    with pytest.raises(vaultopt.ProblemError, match="pole.stifness: unknown key"):
+    with pytest.raises(vaultopt.ProblemError, match="pole.stifness: unknown key") as e:
         sw.check_vary(ref, {"pole.stifness": [2500.0]})
+    assert str(e.value).startswith(f"{ref.path} (a key to vary): pole.stifness")
 
 
 # ============================================================================ infeasible points

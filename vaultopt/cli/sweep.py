@@ -140,7 +140,8 @@ def cmd_sweep(a) -> int:
 def _report(table, prob, out):
     c = table.counts()
     for t, n in c.items():
-        print(f"{t}: {n['points']} points, {n['feasible']} valid vaults, "
+        print(f"{t}: {n['points']} points, {n['feasible']} valid "
+              f"vault{'' if n['feasible'] == 1 else 's'}, "
               f"{n['infeasible']} without one (infeasible, or not proven: sweep.csv)")
     best = table.best()
     if best is None:

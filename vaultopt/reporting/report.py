@@ -341,8 +341,8 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
     dt = a.release_time_s - b.release_time_s
     if abs(dt) >= 0.0005:
         out.append(f"Lets go of the pole <b>{abs(dt) * 1000:.0f} ms "
-                   f"{'later' if dt > 0 else 'earlier'}</b> ({a.release_time_s:.2f} s "
-                   f"after take-off against {b.release_time_s:.2f} s).")
+                   f"{'later' if dt > 0 else 'earlier'}</b> ({a.release_time_s * 1000:.0f} ms "
+                   f"after take-off against {b.release_time_s * 1000:.0f} ms).")
     ca, cb = a.get("min_chord_ratio"), b.get("min_chord_ratio")
     if ca is not None and cb is not None and abs(ca - cb) >= 0.005:
         out.append(f"Bends the pole <b>{'more' if ca < cb else 'less'}</b>: at the deepest bend "

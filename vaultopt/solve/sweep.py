@@ -906,7 +906,10 @@ def check_vary(base: Problem, vary) -> Grid:
     before anything runs)."""
     grid = Grid(as_axes(vary))
     for a in grid.axes:
-        get_key(base, a.key)          # unknown or non-numeric key: named
+        try:
+            get_key(base, a.key)      # unknown or non-numeric key: named, as a key to vary
+        except ProblemError as exc:
+            raise ProblemError(f"{exc.file} (a key to vary)", exc.key, exc.reason) from None
     point_problems(base, grid)
     return grid
 
