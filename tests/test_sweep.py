@@ -669,6 +669,8 @@ def test_height_map_and_summary(ref):
     t.rows[-1]["missed"] = long
     md = rep.summary_md(t, ref)
     assert "## Points without a valid vault" in md and long in md
+    # a conclusive verdict is the tool's rule, said as such (it was called "proven")
+    assert "shrank by less than 30 % with a finer mesh, the verdict's rule, not a proof" in md
 
 
 def test_reason_of_a_conclusive_verdict_names_the_limit_its_closest_vault_misses():

@@ -30,7 +30,7 @@ from vaultopt.results.store import dumps_json
 from vaultopt.results.sweep_store import SweepStore
 from vaultopt.solve import sweep as sw
 from vaultopt.solve.collocation import BAR_MARGIN
-from vaultopt.solve.optimise import PROVEN_WORDS
+from vaultopt.solve.optimise import PROVEN_WORDS, SHRINK
 
 #: within this of the best height (m), a point is "within 5 cm of the best"
 NEAR_BEST_M = 0.05
@@ -399,10 +399,10 @@ def summary_md(table, base: Problem, files=()) -> str:
     if bad:
         L += ["", "## Points without a valid vault", "",
               "Kept: the problem's own torques, re-simulated, give no valid vault. Re-optimised: the "
-              "reason says whether no valid vault is proven (\"no vault meets every limit\", "
-              "the least violation no longer shrinking with a finer mesh) or only not found "
-              "(\"not proven infeasible\", \"stopped by the time limit\"). In full, as in "
-              "sweep.csv's `missed`:", ""]
+              "reason says whether the verdict is conclusive (\"no vault meets every limit\": "
+              f"the least violation shrank by less than {(1 - SHRINK) * 100:.0f} % with a finer "
+              "mesh, the verdict's rule, not a proof) or no valid vault was only not found (\"not proven infeasible\", "
+              "\"stopped by the time limit\"). In full, as in sweep.csv's `missed`:", ""]
         for r in bad:
             m = r["missed"] or r["status"]
             L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
