@@ -653,7 +653,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
     if bl:
         solver += (f"<br><span class='small bad'>It {e(bl)}: not a vault within the athlete's "
                    "limits</span>")
-        nv = bl
+    verdict = ("valid vault, breaks limits" if bl else "valid vault, not verified" if nv
+               else "valid vault") if valid else e(out_txt)
     hv = _fmt(h, ".2f")
     parts.append("<div class='headline'>"
                  f"<div>Predicted height<br><span class='big'>{hv} m</span><br>"
@@ -664,8 +665,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                  + (f"IAAF table for {hv} m" if pts is not None
                     else e(f"none: {run.decathlon_points_reason}"))
                  + "</span></div>"
-                 f"<div>Verdict<br><span class='big {'ok' if valid and not nv else 'bad'}'>"
-                 f"{(('valid vault, breaks limits' if bl else 'valid vault, not verified') if nv else 'valid vault') if valid else e(out_txt)}"
+                 f"<div>Verdict<br><span class='big {'ok' if valid and not (nv or bl) else 'bad'}'>"
+                 f"{verdict}"
                  "</span><br>"
                  f"<span class='small'>peak at {_fmt(run.peak_x_m, '+.2f')} m (bar zone "
                  f"{num(bz[0], '.2f')} to {num(bz[1], '.2f')} m); release "

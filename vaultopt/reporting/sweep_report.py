@@ -394,7 +394,7 @@ def summary_md(table, base: Problem, files=()) -> str:
               "hand-tuned torques were not tuned to these limits):", ""]
         for r in beyond:
             L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
-                     f"({_TECH_WORD[r['technique']]}): {r['missed'].split(': ', 1)[1]}")
+                     f"({_TECH_WORD[r['technique']]}): {r['missed'][len(sw.BREAKS_LIMITS):]}")
     bad = [r for r in table.rows if not sw.feasible(r)]
     if bad:
         L += ["", "## Points without a valid vault", "",
@@ -415,7 +415,7 @@ def summary_md(table, base: Problem, files=()) -> str:
 def _n_broken(row) -> int:
     """How many limits a valid kept vault breaks (its ``missed`` words; 0 otherwise)."""
     m = row.get("missed") or ""
-    pre = "valid vault, breaks limits of the problem: "
+    pre = sw.BREAKS_LIMITS
     return len(m[len(pre):].split("; ")) if sw.feasible(row) and m.startswith(pre) else 0
 
 

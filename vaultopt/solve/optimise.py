@@ -42,7 +42,6 @@ from vaultopt.problem.tables import OPTIMISATION_DEFAULTS
 from vaultopt.problem.types import Problem
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.collocation import ELASTIC_WEIGHTS, Spec, Transcription
-from vaultopt.solve.limits_check import VERIFY_REL, check_limits
 from vaultopt.solve.simulate import OUTCOMES, SimResult
 
 log = logging.getLogger(__name__)
@@ -138,7 +137,6 @@ class _Attempt:
     peak_height: float      # the collocation's peak height (m)
     peak_x: float           # its x (m)
     how: str                # "direct", "recovered" or "infeasible"
-    broken: list | None = None   # the limits its re-simulation breaks (once checked)
 
 
 def _spec(problem: Problem, mesh=None, elastic=False, least_work=False) -> Spec:
@@ -487,12 +485,10 @@ def _verified(diff, sim: SimResult, success: bool, tol: float) -> bool:
     return sim.outcome == "valid" if success else sim.outcome != "no_release"
 
 
-def _broken_limits(problem: Problem, attempt: _Attempt) -> list:
-    """The limits the re-simulated vault of an attempt breaks at any instant (limits_check;
-    checked once per attempt)."""
-    if attempt.broken is None:
-        attempt.broken = check_limits(problem, attempt.sim, torques=attempt.prof, rel=VERIFY_REL)
-    return attempt.broken
+def _broken_limits(attempt: _Attempt) -> list[str]:
+    """The limits the re-simulated vault of an attempt breaks at any instant, in words (checked
+    by the simulation itself: ``workflows.simulate_problem``, limits_check)."""
+    return list(attempt.sim.summary["limits_broken"])
 
 
 def _check_release_chord(sim: SimResult, ratio: float, tol: float = 1e-3) -> None:
@@ -645,7 +641,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
         if not out["success"]:
             break
         if (_verified(diff, last.sim, True, o.verify_tolerance)
-                and not _broken_limits(problem, last)):
+                and not _broken_limits(last)):
             break
         if (len(history) >= 2 and diff <= o.verify_tolerance
                 and history[-2]["difference_m"] <= o.verify_tolerance
@@ -676,7 +672,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
     converged = bool(out["success"])
     # every limit at every instant of the re-simulated vault (limits_check.py): a converged
     # solution that breaks one between its collocation points is not verified
-    broken = _broken_limits(problem, last) if converged else []
+    broken = _broken_limits(last) if converged else []
     if broken:
         verified = False
     viol = [] if converged else _call(tr.violations, out["w"])
@@ -709,7 +705,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
             msg.append(_mesh_words(verdict))
     if broken:
         msg.append(f"the re-simulated vault breaks limits between the collocation points, after "
-                   f"{len(history) - 1} refinements: " + "; ".join(v.words for v in broken))
+                   f"{len(history) - 1} refinements: " + "; ".join(broken))
     elif converged and not verified:
         why = (f"its height differs from the collocation solution's by {abs(ph - rh) * 100:.1f} cm"
                f" (> {o.verify_tolerance * 100:.1f} cm)" if not abs(ph - rh) <= o.verify_tolerance
@@ -732,7 +728,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
                  degree=tr.d, scheme=o.scheme,
                  n_variables=out["n_variables"], n_constraints=out["n_constraints"],
                  verified=bool(verified), solved=how, history=history,
-                 limits_broken=[v.words for v in broken],
+                 limits_broken=broken,
                  time_limit_s=run.time_limit, max_iter=run.max_iter, cap=run.cap,
                  solves=run.solves)
     if verdict is not None:

@@ -408,6 +408,10 @@ def work_fraction(problem: Problem, summary: dict) -> float:
     return W / E0 if E0 > 0 else float("nan")
 
 
+#: the opening of a valid kept vault's ``missed`` when its torques break limits of the problem
+BREAKS_LIMITS = "valid vault, breaks limits of the problem: "
+
+
 def make_row(grid: Grid, pr: PointResult, problem: Problem) -> dict:
     """The sweep.csv row of a point (``result_dir`` empty: the writer fills it)."""
     row = dict(grid.values(pr.idx))
@@ -426,7 +430,7 @@ def make_row(grid: Grid, pr: PointResult, problem: Problem) -> dict:
         missed = "" if ok else f"{what}: {sim.reason}"
         broken = sim.summary.get("limits_broken") or []
         if ok and broken:             # valid, but beyond the athlete's limits: said in words
-            missed = "valid vault, breaks limits of the problem: " + "; ".join(broken)
+            missed = BREAKS_LIMITS + "; ".join(broken)
         elif broken:
             missed += "; it also breaks limits of the problem: " + "; ".join(broken)
         row.update(converged=ok, verified=None, status="simulated", missed=missed,
@@ -917,4 +921,4 @@ def check_vary(base: Problem, vary) -> Grid:
 __all__ = ["Axis", "Grid", "Done", "PointResult", "Task", "SweepTable", "SweepError", "COLUMNS",
            "TECHNIQUES", "TECHNIQUE_CHOICES", "OWN_GUESS", "parse_vary", "parse_range",
            "as_axes", "point_problems", "solve_point", "make_row", "feasible", "run",
-           "check_vary", "default_workers", "open_engine", "work_fraction", "point_index", "sort_rows"]
+           "check_vary", "default_workers", "BREAKS_LIMITS", "open_engine", "work_fraction", "point_index", "sort_rows"]
