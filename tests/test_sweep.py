@@ -738,6 +738,9 @@ def test_a_kept_vault_beyond_the_limits_says_so(ref):
     assert "## Valid vaults that break limits of the problem" in md
     assert "| -8.7 | 6.472 | kept: valid, breaks limits (below) |" in md
     assert "a valid vault that breaks 4 limits of the problem (below)." in md   # the best
+    ax = rep.height_figure(t, ref).axes[0]       # and the figure rings it, with a legend entry
+    labels = [x.get_text() for x in ax.get_legend().get_texts()]
+    assert "valid vault, breaks limits of the problem (summary.md)" in labels
     # a kept vault that is not valid names the limits it breaks too (B 2222: 35 % work)
     t = vaultopt.sweep(ref, vary={"pole.stiffness": [2222.0]}, technique="kept", workers=0)
     (row,) = t.rows

@@ -127,6 +127,7 @@ def height_figure(table, base: Problem | None = None):
     reasons = _reasons(table)
     handles = []
     closest = False      # a re-optimised point without a valid vault is drawn
+    beyond = False       # a valid kept vault whose torques break limits of the problem
     for tech in table.techniques:
         rows = table.of(tech)
         if not rows:
@@ -148,6 +149,10 @@ def height_figure(table, base: Problem | None = None):
         for r in rows:
             why = reason_of(r)
             if not why:
+                if _n_broken(r):     # valid, but beyond the athlete's limits: ringed
+                    beyond = True
+                    ax.plot([r[key]], [r["peak_height_m"]], ls="none", marker="o", ms=11,
+                            mfc="none", mec=st["color"], mew=1.3)
                 continue
             y = r["peak_height_m"]
             m = MARKERS[reasons.index(why) % len(MARKERS)]
@@ -162,6 +167,9 @@ def height_figure(table, base: Problem | None = None):
         handles.append(Line2D([], [], ls="none", marker=MARKERS[reasons.index(why) % len(MARKERS)],
                               mfc="none", mec="0.3", ms=7,
                               label=f"not a valid vault: {why}"))
+    if beyond:
+        handles.append(Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec="0.3",
+                              label="valid vault, breaks limits of the problem (summary.md)"))
     if closest:
         handles.append(Line2D([], [], ls="none", label="open marker, re-optimised: the height "
                                                       "of the closest vault found"))
