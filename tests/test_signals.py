@@ -83,7 +83,7 @@ def check(work, out, before, rc, elapsed, err, sig, cmd):
     assert rc == 128 + sig, (rc, err)
     assert elapsed < EXIT_WITHIN_S, elapsed
     lines = [line for line in err.splitlines() if line.strip()]
-    assert lines[-1] == f"vaultopt {cmd}: interrupted ({signal.Signals(sig).name}); nothing written"
+    assert lines[-1] == f"vaultopt {cmd}: interrupted ({signal.Signals(sig).name}); nothing written", err
     assert "Traceback" not in err, err
     assert snapshot(out) == before                      # the earlier result, byte for byte
     hidden = [p.name for p in work.iterdir() if p.name.startswith(".")]
@@ -175,6 +175,52 @@ def test_a_lost_interrupt_still_stops(tmp_path, monkeypatch, capsys):
     assert capsys.readouterr().err.strip().splitlines()[-1] == (
         "vaultopt simulate: interrupted (SIGINT); nothing written")
     assert list(tmp_path.iterdir()) == []
+
+
+#: a launcher whose `simulate` hangs inside a stderr capture and swallows every Interrupted, as
+#: a simulation inside IDAS can: only the grace timer can end it
+HANG_CAPTURED = (
+    "import sys, time, vaultopt.cli as c, vaultopt.cli.simulate as s\n"
+    "from vaultopt._runtime import native_stderr\n"
+    "def hang(*a, **k):\n"
+    "    with native_stderr():\n"
+    "        t = time.monotonic()\n"
+    "        while time.monotonic() - t < 20:\n"
+    "            try:\n"
+    "                time.sleep(0.01)\n"
+    "            except BaseException:\n"
+    "                pass\n"
+    "s.simulate_problem = hang\n"
+    "sys.stderr.write('ready\\n'); sys.stderr.flush()\n"
+    "sys.exit(c.main(sys.argv[1:]))\n")
+
+
+def test_the_timer_ends_a_run_inside_a_captured_simulation_with_its_line(work):
+    """The grace timer ends a command whose interrupt was lost inside a simulation, whose file
+    descriptor 2 is captured (native_stderr): the one line still reaches the terminal. It was
+    written into the capture and lost (a flaky test_export_interrupted[SIGTERM]: exit 143,
+    no line)."""
+    cmd = [sys.executable, "-c", HANG_CAPTURED, "simulate", str(REF), "--out", "hung"]
+    p = subprocess.Popen(cmd, cwd=work, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                         text=True)
+    try:
+        assert p.stderr.readline() == "ready\n"
+        time.sleep(1.0)   # problem read, inside the capture
+        t0 = time.monotonic()
+        p.send_signal(signal.SIGTERM)
+        p.wait(timeout=30)
+        elapsed = time.monotonic() - t0
+        err = p.stderr.read()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+        p.stderr.close()
+    assert p.returncode == 143, (p.returncode, err)
+    assert cli.GRACE_S <= elapsed < EXIT_WITHIN_S, elapsed      # the timer ended it
+    assert (err.strip().splitlines() or [""])[-1] == (
+        "vaultopt simulate: interrupted (SIGTERM); nothing written"), err
+    assert not (work / "hung").exists()
 
 
 def test_a_signal_lost_during_the_package_imports_still_ends_them():

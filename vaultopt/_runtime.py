@@ -48,6 +48,19 @@ class native_stderr:
         """Whether a capture is in place (what is written now is kept by it)."""
         return cls._depth > 0
 
+    @classmethod
+    def write_to_terminal(cls, text: str) -> None:
+        """Write ``text`` to the standard error the process had before any capture (file
+        descriptor 2, or the descriptor a capture saved), for a process about to end without
+        unwinding: what it writes to descriptor 2 inside a capture would be lost with it."""
+        held = cls._lock.acquire(timeout=0.2)   # a capture being opened or closed: wait for it
+        try:
+            fd = cls._saved_fd if cls._depth > 0 and cls._saved_fd >= 0 else 2
+            os.write(fd, text.encode())
+        finally:
+            if held:
+                cls._lock.release()
+
     def __enter__(self):
         cls = type(self)
         with cls._lock:

@@ -16,6 +16,7 @@ import sys
 import threading
 
 from vaultopt._interrupt import Interrupted, handle_signals, requested
+from vaultopt._runtime import native_stderr
 from vaultopt._version import __version__
 from vaultopt.cli.errors import UserError
 from vaultopt.problem.validate import ProblemError
@@ -135,7 +136,8 @@ class _Stop:
                 stream.flush()
             except (OSError, ValueError):
                 pass
-        os.write(2, (self.message(signum) + "\n").encode())
+        # not os.write(2, ...): inside a simulation descriptor 2 is captured (native_stderr)
+        native_stderr.write_to_terminal(self.message(signum) + "\n")
         os._exit(128 + int(signum))
 
 
