@@ -139,7 +139,7 @@ def test_differences_are_stated_in_words(runs):
     assert any(f"alt releases {dt_ms} ms later" in s for s in words), words
     dh = round((alt.peak_height_m - hand.peak_height_m) * 100)
     assert any(f"alt peaks {dh} cm higher than hand" in s for s in words)
-    assert ("peak shoulder torque 300 N m swinging the body up at 0.60 s (hand: none)"
+    assert ("peak shoulder torque 300 N m swinging the body up at 600 ms (hand: none)"
             in words), words
     assert any("hand is not a valid vault" in s for s in words)
     back = cmp.differences(hand, alt)
@@ -253,7 +253,7 @@ def test_report_contains_the_numbers_of_its_solution(exported, runs):
     html = (out / "report.html").read_text()
     assert f"{opt.peak_height_m:.2f} m" in html
     assert f">{opt.decathlon_points}<" in html
-    assert f"release {opt.release_time_s:.2f} s" in html
+    assert f"release {opt.release_time_s * 1e3:.0f} ms after take-off" in html
     assert "converged" in html and "Solve_Succeeded" in html
     # compared with the hand-tuned profile of its problem, in words
     assert "What changes against hand-tuned" in html

@@ -265,3 +265,17 @@ def test_shipped_result_holds_every_limit_at_every_instant(shipped, name):
     the NLP imposes its limits at the mesh and collocation points)."""
     prob, sim, _ = shipped[name]
     assert [v.words for v in check_limits(prob, sim, rel=VERIFY_REL)] == []
+
+
+def test_a_violation_reads_in_degrees_and_ms_and_survives_its_file():
+    """What people read (reports) is in degrees, degrees per second and ms; the stored numbers
+    give back the same violation (summary.json ``limit_violations``)."""
+    v = Violation("omega_max", "wrist angular velocity", -14.9, -10.0, 0.871, "rad/s")
+    assert v.words == "wrist angular velocity -14.9 rad/s below the limit -10 rad/s at t = 0.871 s"
+    assert v.readable_words == ("wrist angular velocity -854°/s below the limit -573°/s "
+                                "at 871 ms")
+    r = Violation("beta_min", "wrist angle change", -0.976, -0.8, 0.5, "rad", "the limit")
+    assert r.readable_words == "wrist angle change -55.9° below the limit -45.8° at 500 ms"
+    assert Violation.from_dict(r.to_dict()) == r
+    m = Violation("M2_max", "shoulder torque", 315.0, 310.0, 0.6, "N m")
+    assert m.readable_words == "shoulder torque 315 N m above the limit 310 N m at 600 ms"

@@ -21,7 +21,7 @@ from vaultopt.reporting import figures as fg
 from vaultopt.reporting import report as rp
 from vaultopt.reporting import runs as rn
 from vaultopt.reporting.phases import phase_events, phase_intervals
-from vaultopt.reporting.text import dominant_sense, num, torque_sense, torque_words
+from vaultopt.reporting.text import dominant_sense, limits_words, num, torque_sense, torque_words
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "problems" / "reijne2016.toml"
@@ -174,12 +174,12 @@ def test_less_negative_torque_is_less_torque(wrist_pair, problem):
     wrist = next(w for w in words if w.startswith("<b>Wrists"))
     assert "less torque in every phase" in wrist and "more torque" not in wrist
     assert "100 against 250 N m on average (both against the bend)" in wrist
-    assert "peak 100 N m against the bend at 0.00 s (hard: 250 N m against the bend" in wrist
+    assert "peak 100 N m against the bend at 0 ms (hard: 250 N m against the bend" in wrist
     assert "+150" not in wrist and "+" not in wrist
     diff = cmp.differences(soft, hard)
     peak = next(w for w in diff if w.startswith("peak wrist torque"))
     assert peak.startswith("peak wrist torque 150 N m smaller (100 N m against the bend")
-    assert any(w.startswith("wrist torque smaller from 0.00 s") and "both against the bend" in w
+    assert any(w.startswith("wrist torque smaller from 0 ms") and "both against the bend" in w
                for w in diff), diff
     assert not any("higher by" in w or "lower by" in w for w in diff)
     # the other way round: more torque, same direction words
@@ -192,10 +192,10 @@ def test_opposite_senses_are_said(problem, alt):
     brake = rn.run_from_problem(problem, label="brake",
                                 torques=_profile(0.0, m2=(-150, -150, -150, -150)))
     diff = cmp.differences(brake, alt)
-    assert any(w.startswith("shoulder torques in opposite senses from 0.08 s")
+    assert any(w.startswith("shoulder torques in opposite senses from 76 ms to 890 ms")
                and "brake: holding the swing back, alt: swinging the body up" in w
                for w in diff), diff
-    assert "no wrist torque (alt: peak 100 N m bending the pole further at 0.30 s)" in diff
+    assert "no wrist torque (alt: peak 100 N m bending the pole further at 300 ms)" in diff
 
 
 # ============================================================================ robustness limits
@@ -383,3 +383,12 @@ def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
     assert "hand-tuned is a valid vault but breaks 4 limits of the problem" in html
     # the release times in ms, as the difference ("3 ms later (0.92 s against 0.92 s)")
     assert "3 ms later</b> (921 ms after take-off against 918 ms)" in html
+    # the broken limits as a coach reads them: degrees per second and ms (summary.json keeps SI)
+    assert ("wrist torque rate -5347 N m/s below the limit -5000 N m/s at 176 ms"
+            in hand.breaks_limits)
+    assert "wrist torque rate -5347 N m/s below the limit -5000 N m/s at t = 0.176 s" in (
+        hand.limits_broken)
+    wrist = next(w for w in limits_words(hand.summary) if "wrist angular velocity" in w)
+    assert re.fullmatch(r"wrist angular velocity -85\d°/s below the limit -573°/s at \d+ ms",
+                        wrist), wrist
+    assert "rad/s" not in html and "rad " not in html

@@ -24,7 +24,7 @@ from vaultopt.model.takeoff import plant_summary, speed_angle
 from vaultopt.results import store as res_io
 from vaultopt.reporting import figures as fg
 from vaultopt.reporting.runs import Run, joint_name
-from vaultopt.reporting.text import num, senses, torque_sense, torque_words
+from vaultopt.reporting.text import limits_words, ms, num, senses, torque_sense, torque_words
 
 # ============================================================================ the table
 @dataclass(frozen=True)
@@ -261,9 +261,9 @@ def _torque_sentences(a: Run, b: Run, j: int) -> list[str]:
     ia, ib = int(np.argmax(np.abs(Ma))), int(np.argmax(np.abs(Mb)))
     pa, pb = float(Ma[ia]), float(Mb[ib])
     if abs(pb) < 1.0 and abs(pa) >= 1.0:
-        out.append(f"peak {nm} torque {torque_words(j, pa)} at {ta[ia]:.2f} s ({B}: none)")
+        out.append(f"peak {nm} torque {torque_words(j, pa)} at {ms(ta[ia])} ({B}: none)")
     elif abs(pa) < 1.0 and abs(pb) >= 1.0:
-        out.append(f"no {nm} torque ({B}: peak {torque_words(j, pb)} at {tb[ib]:.2f} s)")
+        out.append(f"no {nm} torque ({B}: peak {torque_words(j, pb)} at {ms(tb[ib])})")
     elif (abs(abs(pa) - abs(pb)) >= 1.0 or (pa > 0) != (pb > 0)
           or (abs(pa) >= 1.0 and abs(ta[ia] - tb[ib]) >= 0.005)):
         dt = float(ta[ia] - tb[ib])
@@ -272,15 +272,15 @@ def _torque_sentences(a: Run, b: Run, j: int) -> list[str]:
         dsize = abs(pa) - abs(pb)
         size = (f"{abs(dsize):.0f} N m {'larger' if dsize > 0 else 'smaller'}"
                 if abs(dsize) >= 0.5 else "as large")
-        out.append(f"peak {nm} torque {size} ({torque_words(j, pa)} at {ta[ia]:.2f} s against "
-                   f"{torque_words(j, pb)} at {tb[ib]:.2f} s{when})")
+        out.append(f"peak {nm} torque {size} ({torque_words(j, pa)} at {ms(ta[ia])} against "
+                   f"{torque_words(j, pb)} at {ms(tb[ib])}{when})")
     t = _common_grid(a, b)
     xa, xb = np.interp(t, ta, Ma), np.interp(t, tb, Mb)
     d = xa - xb
     k = int(np.argmax(np.abs(d)))
     at_peaks = abs(t[k] - ta[ia]) < 0.005 and abs(t[k] - tb[ib]) < 0.005
     if abs(d[k]) >= 1.0 and not at_peaks:
-        out.append(f"largest {nm}-torque difference {abs(d[k]):.0f} N m at {t[k]:.2f} s "
+        out.append(f"largest {nm}-torque difference {abs(d[k]):.0f} N m at {ms(t[k])} "
                    f"({torque_words(j, xa[k])} against {torque_words(j, xb[k])})")
     # where the sizes differ most: the longest stretch with ||Ma| - |Mb|| > 25 % of its
     # largest value, one sign
@@ -292,15 +292,15 @@ def _torque_sentences(a: Run, b: Run, j: int) -> list[str]:
             s0, s1 = r
             sa, sb = xa[s0:s1 + 1], xb[s0:s1 + 1]
             ma, mb = float(np.mean(np.abs(sa))), float(np.mean(np.abs(sb)))
-            out.append(f"{nm} torque {'larger' if ma > mb else 'smaller'} from {t[s0]:.2f} s "
-                       f"to {t[s1]:.2f} s: {ma:.0f} N m against {mb:.0f} N m on average "
+            out.append(f"{nm} torque {'larger' if ma > mb else 'smaller'} from {ms(t[s0])} "
+                       f"to {ms(t[s1])}: {ma:.0f} N m against {mb:.0f} N m on average "
                        f"({senses(j, sa, sb, B)})")
     # where they act in opposite senses (both at least 50 N m) for 50 ms or more
     opp = (np.sign(xa) != np.sign(xb)) & (np.abs(xa) >= 50.0) & (np.abs(xb) >= 50.0)
     r = _longest_run(opp, np.sign(xa))
     if r is not None and t[r[1]] - t[r[0]] >= 0.05:
         s0, s1 = r
-        out.append(f"{nm} torques in opposite senses from {t[s0]:.2f} s to {t[s1]:.2f} s "
+        out.append(f"{nm} torques in opposite senses from {ms(t[s0])} to {ms(t[s1])} "
                    f"({A}: {torque_sense(j, xa[s0])}, {B}: {torque_sense(j, xb[s0])})")
     return out
 
@@ -391,14 +391,14 @@ def differences(a: Run, b: Run) -> list[str]:
     dt = a.release_time_s - b.release_time_s
     if abs(dt) >= 0.0005:
         out.append(f"{A} releases {_ms(dt)} {'later' if dt > 0 else 'earlier'} "
-                   f"({a.release_time_s:.3f} s against {b.release_time_s:.3f} s)")
+                   f"({ms(a.release_time_s)} against {ms(b.release_time_s)})")
     else:
-        out.append(f"{A} and {B} release at the same time ({a.release_time_s:.3f} s)")
+        out.append(f"{A} and {B} release at the same time ({ms(a.release_time_s)})")
     ca, cb = metric_value(a, "min_chord_ratio"), metric_value(b, "min_chord_ratio")
     if ca is not None and cb is not None and abs(ca - cb) >= 0.001:
         tba, tbb = metric_value(a, "max_bend_time_s"), metric_value(b, "max_bend_time_s")
         out.append(f"{A} bends the pole {'more' if ca < cb else 'less'}: shortest chord "
-                   f"{ca:.3f} L at {tba:.2f} s against {cb:.3f} L at {tbb:.2f} s")
+                   f"{ca:.3f} L at {ms(tba)} against {cb:.3f} L at {ms(tbb)}")
     ma, mb = metric_value(a, "max_bending_moment_Nm"), metric_value(b, "max_bending_moment_Nm")
     if ma is not None and mb is not None and abs(ma - mb) >= 1:
         out.append(f"largest pole bending moment {num(ma - mb, '+.0f')} N m "
@@ -448,8 +448,8 @@ def robust_rows(rb: dict) -> list[tuple]:
             return "valid"
         if e["outcome"] != "valid":
             return e["outcome"].replace("_", " ")
-        n = len(e["limits_broken"])
-        return f"breaks {n} limit{'' if n == 1 else 's'} ({e['limits_broken'][0]})"
+        b = limits_words(e)
+        return f"breaks {len(b)} limit{'' if len(b) == 1 else 's'} ({b[0]})"
     return [(r["case"], r["resimulated_peak_height_m"], word(r),
              p["resimulated_peak_height_m"], word(p))
             for r, p in zip(rb["scenarios"], rb["plain"]["scenarios"])]

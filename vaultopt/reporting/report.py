@@ -31,7 +31,8 @@ from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
-from vaultopt.reporting.text import dominant_sense, num, plant_words, senses, torque_words
+from vaultopt.reporting.text import (dominant_sense, limits_words, ms, num, plant_words,
+                                     senses, torque_words)
 from vaultopt.solve.robust import perturbed_profile, scenarios
 from vaultopt.solve.workflows import simulate_problem
 
@@ -141,7 +142,8 @@ def robustness(run: Run, scale: float = SCALE, shift: float = SHIFT) -> dict | N
         px = s.summary.get("peak_x_m") if s.released else None
         return dict(peak_height_m=float(h) if s.released else None, outcome=s.outcome,
                     reason=s.reason, release_time_s=float(s.release_time), peak_x_m=px,
-                    limits_broken=list(s.summary["limits_broken"]))
+                    limits_broken=list(s.summary["limits_broken"]),
+                    limit_violations=list(s.summary["limit_violations"]))
 
     # the plan as planned: released when the stored vault was (for an optimiser's result its
     # release time T). By the chord criterion the release falls a fraction of a microsecond
@@ -205,7 +207,7 @@ def robustness_sentence(rob: dict | None) -> str:
     breaking = [c for c in cases if c["outcome"] == "valid" and c.get("limits_broken")]
     within = [c for c in cases if c["loss_m"] is not None and _within(c)]
     parts = []
-    nb = rob["nominal"].get("limits_broken") or []
+    nb = limits_words(rob["nominal"])
     if nb:
         parts.append(f"As planned, the re-simulated vault already breaks "
                      f"{_count(nb, 'limit')} ({nb[0]}{', ...' if len(nb) > 1 else ''}).")
@@ -274,14 +276,14 @@ def _torque_changes(a: Run, b: Run, j: int, intervals, T: float) -> list[str]:
                    + ", ".join(f"{PHASE_WORDS[ph]} {ma:.0f} against {mb:.0f} N m on average "
                                f"({sn})" for ph, _, _, ma, mb, sn, _ in shown)]
     else:
-        phrases = [f"{size(ma, mb)} torque {PHASE_WORDS[ph]} ({t0:.2f}–{t1:.2f} s: {ma:.0f} "
-                   f"against {mb:.0f} N m on average, {sn})"
+        phrases = [f"{size(ma, mb)} torque {PHASE_WORDS[ph]} ({num(1e3 * t0, '.0f')}–{ms(t1)}: "
+                   f"{ma:.0f} against {mb:.0f} N m on average, {sn})"
                    for ph, t0, t1, ma, mb, sn, _ in shown]
     Ma, Mb = a.col(key), b.col(key)
     ia, ib = int(np.argmax(np.abs(Ma))), int(np.argmax(np.abs(Mb)))
-    peak = f"peak {torque_words(j, Ma[ia], nm)} at {a.t[ia]:.2f} s"
+    peak = f"peak {torque_words(j, Ma[ia], nm)} at {ms(a.t[ia])}"
     if abs(Mb[ib]) >= 1.0:
-        peak += f" ({lb}: {torque_words(j, Mb[ib], nm)} at {b.t[ib]:.2f} s)"
+        peak += f" ({lb}: {torque_words(j, Mb[ib], nm)} at {ms(b.t[ib])})"
     else:
         peak += f" ({lb}: none)"
     head = f"<b>{_coach_joint(j, nm).capitalize()}</b>: "
@@ -476,7 +478,7 @@ def _optimiser_limits(lim, p) -> list[str]:
             s += f", changing by at most {' / '.join(f'{x:.0f}' for x in dM)} N m per second"
         if w0 and len(w0) >= 2:
             s += (f"; torque falls off with joint speed, to zero at "
-                  f"{' / '.join(f'{x:.0f}' for x in w0)} rad/s")
+                  f"{' / '.join(f'{math.degrees(x):.0f}' for x in w0)} °/s")
         out.append(s + ".")
     clauses = []
     if g("pole_moment_max") is not None:
@@ -670,7 +672,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                  "</span><br>"
                  f"<span class='small'>peak at {_fmt(run.peak_x_m, '+.2f')} m (bar zone "
                  f"{num(bz[0], '.2f')} to {num(bz[1], '.2f')} m); release "
-                 f"{run.release_time_s:.2f} s after "
+                 f"{ms(run.release_time_s)} after "
                  f"take-off</span>{solver}</div></div>")
     # the pole: as bought (its conversion) and, without a valid vault, which pole would work
     parts += pole_paragraphs_html(run.summary)
@@ -727,7 +729,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
             ch = ("" if k == 0 else
                   "—" if c["loss_m"] is None else f"{num(-c['loss_m'] * 100, '+.0f')} cm")
             cls = "ok" if _within(c) else "bad"
-            broken = c.get("limits_broken")
+            broken = limits_words(c) if c.get("limits_broken") is not None else None
             res = c["outcome"].replace("_", " ")
             if broken and c["outcome"] == "valid":
                 res = "breaks limits"   # a vault that breaks a limit is not called valid

@@ -24,6 +24,7 @@ from vaultopt.problem.parse import load_problem, problem_from_dict
 from vaultopt.problem.validate import ProblemError
 from vaultopt.results import store as res_io
 from vaultopt.results.writing import simulation_summary, trajectory_columns
+from vaultopt.reporting.text import limits_words
 from vaultopt.solve.workflows import simulate_problem
 
 if sys.version_info >= (3, 11):
@@ -135,7 +136,7 @@ class Run:
         """A valid simulated vault that breaks limits of the problem, in words (None
         otherwise): it releases towards the mat and peaks over the bar zone, but it is not a
         vault the athlete could do within the problem's strength and range limits."""
-        b = self.limits_broken
+        b = [] if self.kind == "optimise" else limits_words(self.summary)
         if not self.valid or not b:
             return None
         more = f" and {len(b) - 2} more" if len(b) > 2 else ""
@@ -150,7 +151,7 @@ class Run:
         heights that disagree) must not read as an achieved one (docs/reports.md)."""
         if self.kind != "optimise" or self.summary.get("verified", True):
             return None
-        broken = (self.summary.get("solver") or {}).get("limits_broken") or []
+        broken = limits_words(self.summary.get("solver") or {})
         if broken:
             return "the re-simulated vault breaks " + "; ".join(broken)
         msg = str(self.summary.get("message") or "")

@@ -16,6 +16,7 @@ import math
 import re
 
 from vaultopt.model.constants import G
+from vaultopt.solve.limits_check import Violation
 
 DASH = "—"
 
@@ -153,3 +154,19 @@ def clearance_words(bc: dict) -> str:
     miss = [n for n, p in bc["points"].items() if p.get("height_over_bar_m") is None]
     return ("over the bar (posture frozen after release): no bar in the bar zone is passed by "
             f"every body point ({', '.join(miss)}: not over the bar's plane after release)")
+
+
+def ms(t: float) -> str:
+    """A time from take-off as people read it in reports: "871 ms" (t in s)."""
+    return f"{num(1e3 * t, '.0f')} ms"
+
+
+def limits_words(record: dict, words: str = "limits_broken",
+                 numbers: str = "limit_violations") -> list[str]:
+    """The limits a vault breaks, as people read them (degrees, degrees per second, ms after
+    take-off: ``Violation.readable_words``), from a record that stores them as numbers
+    (``numbers``: a summary, a robustness case, a robust scenario); the SI sentences of
+    ``words`` for a record written before the numbers were stored."""
+    if record.get(numbers) is not None and len(record[numbers]) == len(record.get(words) or []):
+        return [Violation.from_dict(d).readable_words for d in record[numbers]]
+    return list(record.get(words) or [])

@@ -110,19 +110,51 @@ class Violation:
 
     @property
     def words(self) -> str:
-        """The violation as a sentence: "wrist torque 493 N m above its torque-velocity limit
-        408 N m at t = 0.000 s"."""
+        """The violation as a sentence in SI units, for files and logs: "wrist torque 493 N m
+        above its torque-velocity limit 408 N m at t = 0.000 s"."""
+        return self.sentence(readable=False)
+
+    @property
+    def readable_words(self) -> str:
+        """The sentence in the units people read in reports: angles in degrees, angular speeds
+        in degrees per second, the instant in ms after take-off ("wrist angular velocity
+        -854°/s below the limit -573°/s at 871 ms")."""
+        return self.sentence(readable=True)
+
+    def sentence(self, readable: bool = False) -> str:
+        """The violation as a sentence: SI (``readable`` False) or degrees and ms (True)."""
         side = "above" if self.value > self.bound else "below"
+        when = f"at {1e3 * self.time:.0f} ms" if readable else f"at t = {self.time:.3f} s"
         if self.key == "work_fraction_max":   # a share of the take-off energy: in percent
             v, b = _pair(100.0 * self.value, 100.0 * self.bound)
             return (f"positive joint work {v} % of the take-off energy, {side} the limit {b} % "
-                    f"at t = {self.time:.3f} s")
-        v, b = _pair(self.value, self.bound)
-        u = f" {self.unit}" if self.unit else ""
-        return f"{self.quantity} {v}{u} {side} {self.limit} {b}{u} at t = {self.time:.3f} s"
+                    f"{when}")
+        value, bound, unit = self.value, self.bound, self.unit
+        if readable and unit in READABLE_UNITS:
+            unit = READABLE_UNITS[unit]
+            value, bound = math.degrees(value), math.degrees(bound)
+        v, b = _pair(value, bound)
+        u = "" if not unit else unit if unit.startswith("°") else f" {unit}"
+        return f"{self.quantity} {v}{u} {side} {self.limit} {b}{u} {when}"
+
+    def to_dict(self) -> dict:
+        """The violation as stored in a result's summary (``limit_violations``; time in s)."""
+        return dict(key=self.key, quantity=self.quantity, value=self.value, bound=self.bound,
+                    unit=self.unit, time_s=self.time, limit=self.limit)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "Violation":
+        """The inverse of :meth:`to_dict`."""
+        return cls(key=d["key"], quantity=d["quantity"], value=float(d["value"]),
+                   bound=float(d["bound"]), time=float(d["time_s"]), unit=d["unit"],
+                   limit=d.get("limit", "the limit"))
 
     def __str__(self):
         return self.words
+
+
+#: SI unit -> the unit of a readable sentence (values converted from radians to degrees)
+READABLE_UNITS = {"rad": "°", "rad/s": "°/s"}
 
 
 def _pattern(key: str) -> str:

@@ -729,6 +729,8 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
                  n_variables=out["n_variables"], n_constraints=out["n_constraints"],
                  verified=bool(verified), solved=how, history=history,
                  limits_broken=broken,
+                 limit_violations=(list(last.sim.summary.get("limit_violations") or [])
+                                   if broken else []),
                  time_limit_s=run.time_limit, max_iter=run.max_iter, cap=run.cap,
                  solves=run.solves)
     if verdict is not None:

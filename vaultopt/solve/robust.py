@@ -639,7 +639,8 @@ def _guesses(run, problem, scs, prof, T0, nominal_cols):
 def _scenario_report(problem, sc, pk, pole, x0, sim, h_nlp=None, px_nlp=None, T=None,
                      tol=None) -> dict:
     """One scenario's entry of the ``robust`` block."""
-    broken = [v.words for v in check_limits(problem, sim, torques=pk, rel=VERIFY_REL)]
+    violations = check_limits(problem, sim, torques=pk, rel=VERIFY_REL)
+    broken = [v.words for v in violations]
     rh = sim.summary.get("peak_height_m", float("nan")) if sim.released else float("nan")
     d = sc.as_dict()
     d.update(peak_height_m=h_nlp, resimulated_peak_height_m=float(rh) if rh == rh else None,
@@ -647,6 +648,7 @@ def _scenario_report(problem, sc, pk, pole, x0, sim, h_nlp=None, px_nlp=None, T=
                                                    if sim.released else None),
              release_time_s=float(T if T is not None else sim.release_time),
              outcome=sim.outcome, outcome_reason=sim.reason, limits_broken=broken,
+             limit_violations=[v.to_dict() for v in violations],
              valid=bool(sim.outcome == "valid" and not broken))
     if h_nlp is not None:
         diff = abs(h_nlp - rh) if rh == rh else float("inf")

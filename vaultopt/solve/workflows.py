@@ -69,7 +69,9 @@ def simulate_problem(problem: Problem, torques: TorqueProfile | None = None,
         Its ``summary["limits_broken"]``: the limits of ``problem.limits`` the simulated vault
         breaks at any instant, in words (:func:`vaultopt.solve.limits_check.check_limits` at
         the verification's tolerance), so that a hand-tuned vault that is "valid" (it releases
-        towards the mat and peaks over the bar zone) but breaks a strength limit says so.
+        towards the mat and peaks over the bar zone) but breaks a strength limit says so;
+        ``summary["limit_violations"]``: the same as numbers (``Violation.to_dict``), from which
+        reports write them in degrees and ms.
     """
     prof = torques if torques is not None else problem.torques
     s = settings or problem.simulation
@@ -78,8 +80,9 @@ def simulate_problem(problem: Problem, torques: TorqueProfile | None = None,
     sim = simulator_for(problem).run(pole or problem.pole,
                                      problem.takeoff_state if x0 is None else x0,
                                      prof, s, bar_zone(problem))
-    sim.summary["limits_broken"] = [v.words for v in check_limits(problem, sim, torques=prof,
-                                                                  rel=VERIFY_REL)]
+    broken = check_limits(problem, sim, torques=prof, rel=VERIFY_REL)
+    sim.summary["limits_broken"] = [v.words for v in broken]
+    sim.summary["limit_violations"] = [v.to_dict() for v in broken]
     return sim
 
 
