@@ -67,7 +67,8 @@ def wrap(obj, name, key):
             acc[key] += time.perf_counter() - t
     setattr(obj, name, g)
 wrap(so._Run, "simulate", "simulate")
-wrap(so, "check_limits", "check_limits")
+from vaultopt.solve import workflows as wf
+wrap(wf, "check_limits", "check_limits")   # inside each simulation (workflows.simulate_problem)
 wrap(so._Run, "transcription", "transcription")
 t = time.perf_counter()
 p = cli_mod.load_problem(sys.argv[1]) if hasattr(cli_mod, "load_problem") else None
@@ -82,8 +83,8 @@ T["NLP: transcription"] = acc["transcription"]
 T["NLP: derivatives + solver (" + s.get("nlp", "?") + ")"] = sum(x["build_time_s"] for x in r.stats["solves"])
 T["Ipopt"] = sum(x["solve_time_s"] for x in r.stats["solves"])
 T["simulations (guess, verification)"] = acc["simulate"]
-T["every-instant limit check"] = acc["check_limits"]
-T["optimise: rest"] = T["optimise"] - sum(T[k] for k in list(T) if k.startswith(("NLP", "Ipopt", "simul", "every")))
+T["every-instant limit check (part of the simulations)"] = acc["check_limits"]
+T["optimise: rest"] = T["optimise"] - sum(T[k] for k in list(T) if k.startswith(("NLP", "Ipopt", "simul")))
 t = time.perf_counter()
 writing.write_optimisation(p, r, sys.argv[2], force=True)
 T["write result directory"] = time.perf_counter() - t
