@@ -277,5 +277,8 @@ def test_a_violation_reads_in_degrees_and_ms_and_survives_its_file():
     r = Violation("beta_min", "wrist angle change", -0.976, -0.8, 0.5, "rad", "the limit")
     assert r.readable_words == "wrist angle change -55.9° below the limit -45.8° at 500 ms"
     assert Violation.from_dict(r.to_dict()) == r
+    fast = Violation("omega_max", "wrist angular velocity", -28.0, -10.0, 0.886, "rad/s")
+    assert fast.readable_words == ("wrist angular velocity -1604°/s below the limit -573°/s "
+                                   "at 886 ms")                  # not "-1.6e+03°/s"
     m = Violation("M2_max", "shoulder torque", 315.0, 310.0, 0.6, "N m")
     assert m.readable_words == "shoulder torque 315 N m above the limit 310 N m at 600 ms"

@@ -164,11 +164,14 @@ def _pattern(key: str) -> str:
 
 def _pair(a: float, b: float) -> tuple[str, str]:
     """a and b with enough significant digits (3 to 12) to show their difference to about two
-    digits: (10.06, 10) -> ("10.06", "10"), (493.07, 408.5) -> ("493", "408")."""
+    digits, and every digit before the decimal point: (10.06, 10) -> ("10.06", "10"),
+    (493.07, 408.5) -> ("493", "408"), (-1604.2, -573) -> ("-1604", "-573")."""
     scale, diff = max(abs(a), abs(b)), abs(a - b)
     if not (math.isfinite(scale) and math.isfinite(diff)):   # a lost value (nan) or inf
         return f"{a:.3g}", f"{b:.3g}"
     d = 3 if diff == 0 or scale == 0 else int(math.ceil(math.log10(scale / diff))) + 2
+    if scale >= 1.0:   # every digit before the point: "-1604", never "-1.6e+03"
+        d = max(d, int(math.floor(math.log10(scale))) + 1)
     d = min(max(d, 3), 12)
     return f"{a:.{d}g}", f"{b:.{d}g}"
 
