@@ -379,6 +379,11 @@ def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
                for w in cmp.differences(opt, hand))
     html = rp.report_html(hand, [opt], None, phase_events(hand), _cheap_figs([hand, opt]))
     assert "valid vault, breaks limits" in html and "valid vault</span>" not in html
+    # the limits it breaks can be looked up in its report's "Limits assumed"
+    assert "no joint (nor the arms&#x27; rotation) turns faster than 573°/s" in html
+    assert "changing by at most 5000 / 5000 N m per second" in html
+    assert "wrists turning the pole top -46° to +46° from their take-off angle" in html
+    assert "Free design choices" not in html                 # a simulation chooses nothing
     html = rp.report_html(opt, [hand], None, phase_events(opt), _cheap_figs([opt, hand]))
     assert "hand-tuned is a valid vault but breaks 4 limits of the problem" in html
     # the release times in ms, as the difference ("3 ms later (0.92 s against 0.92 s)")

@@ -436,8 +436,7 @@ def _limits_items(run: Run) -> list[str]:
                      f"take-off energy ({num(pe['E_takeoff_J'], '.0f')} J above the ground). "
                      "A real pole is straight when planted: this energy would first have to "
                      "come out of the run-up.")
-    if run.kind == "optimise":
-        items += _optimiser_limits(lim, p)
+    items += _problem_limits(lim, p, optimised=run.kind == "optimise")
     items.append(f"A valid vault releases with the body moving towards the mat and peaks over the "
                  f"bar zone, {abs(lim.bar_x_max):.2f} to {abs(lim.bar_x_min):.2f} m beyond the "
                  "back of the box.")
@@ -461,8 +460,12 @@ def pole_energy_at_takeoff(run: Run) -> dict | None:
                 chord_ratio=cr)
 
 
-def _optimiser_limits(lim, p) -> list[str]:
-    """The optimiser's limits in words; tolerant of fields that a problem version lacks."""
+def _problem_limits(lim, p, optimised: bool = True) -> list[str]:
+    """Every limit of the problem in words, in degrees, degrees per second and N m: those the
+    optimiser keeps and every vault, hand-tuned or optimised, is checked against at every
+    instant (``solve.limits_check``), so that a broken limit named in the report can be looked
+    up here; the free design choices for an optimised vault. Tolerant of fields that a problem
+    version lacks."""
     def g(name):
         v = getattr(lim, name, None)
         return v if isinstance(v, (int, float, tuple)) else None
@@ -478,13 +481,18 @@ def _optimiser_limits(lim, p) -> list[str]:
             s += f", changing by at most {' / '.join(f'{x:.0f}' for x in dM)} N m per second"
         if w0 and len(w0) >= 2:
             s += (f"; torque falls off with joint speed, to zero at "
-                  f"{' / '.join(f'{math.degrees(x):.0f}' for x in w0)} °/s")
+                  f"{' / '.join(f'{math.degrees(x):.0f}' for x in w0)}°/s")
+        if g("omega_max") is not None:
+            s += (f"; no joint (nor the arms' rotation) turns faster than "
+                  f"{math.degrees(lim.omega_max):.0f}°/s")
         out.append(s + ".")
     clauses = []
     if g("pole_moment_max") is not None:
         clauses.append(f"pole bending moment ≤ {lim.pole_moment_max:.0f} N m")
     if g("pole_force_max") is not None:
-        clauses.append(f"pole force ≤ {lim.pole_force_max:.0f} N")
+        clauses.append(f"pole force ≤ {lim.pole_force_max:.0f} N"
+                       + (f", always pushed along with at least {lim.Rn_min:.0f} N (never pulled)"
+                          if g("Rn_min") else ""))
     if g("work_fraction_max") is not None:
         clauses.append(f"total positive work ≤ {lim.work_fraction_max * 100:.0f} % of the "
                        "take-off energy")
@@ -506,10 +514,29 @@ def _optimiser_limits(lim, p) -> list[str]:
             n = "hip flexion"
         clauses.append(f"{n} angle {num(math.degrees(lo), '.0f')}° to "
                        f"{num(math.degrees(hi), '.0f')}°")
+    if g("beta_min") is not None and g("beta_max") is not None:
+        clauses.append(f"wrists turning the pole top {num(math.degrees(lim.beta_min), '.0f')}° "
+                       f"to {num(math.degrees(lim.beta_max), '+.0f')}° from their take-off "
+                       "angle")
+    if g("ground_clearance") is not None:
+        clauses.append(f"no body point lower than {lim.ground_clearance:.2f} m above the ground")
     if clauses:
         out.append("Safety and range: " + "; ".join(clauses) + ".")
-    free = getattr(getattr(p, "optimisation", None), "free", ())
-    out.append("Free design choices besides the torques: " + (", ".join(free) or "none") + ".")
+    rel = []
+    if g("release_pole_angle_max") is not None:
+        rel.append(f"the pole within {math.degrees(lim.release_pole_angle_max):.0f}° of "
+                   "vertical")
+    if g("release_phi_max") is not None:
+        rel.append(f"the arms within {math.degrees(lim.release_phi_max):.0f}° of vertical")
+    if g("release_body_min") is not None:
+        rel.append(f"the body (feet to shoulder) at least "
+                   f"{math.degrees(lim.release_body_min):.0f}° from upright (180°: upside down)")
+    if rel:
+        out.append("At release: " + ", ".join(rel) + ".")
+    if optimised:
+        free = getattr(getattr(p, "optimisation", None), "free", ())
+        out.append("Free design choices besides the torques: " + (", ".join(free) or "none")
+                   + ".")
     return out
 
 
