@@ -280,5 +280,9 @@ def test_a_violation_reads_in_degrees_and_ms_and_survives_its_file():
     fast = Violation("omega_max", "wrist angular velocity", -28.0, -10.0, 0.886, "rad/s")
     assert fast.readable_words == ("wrist angular velocity -1604°/s below the limit -573°/s "
                                    "at 886 ms")                  # not "-1.6e+03°/s"
+    short = Violation("bar_x_max", "peak position (bar zone)", 0.0449, 0.0, 0.92, "m")
+    assert short.readable_words == ("peak position (bar zone): the flight's peak at x = 0.0449 "
+                                    "m, short of the zone (on the box's side), whose edge is at "
+                                    "x = 0 m (the flight from the release at 920 ms)")
     m = Violation("M2_max", "shoulder torque", 315.0, 310.0, 0.6, "N m")
     assert m.readable_words == "shoulder torque 315 N m above the limit 310 N m at 600 ms"

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from vaultopt.cli.simulate import _fmt_summary
 from vaultopt.problem import TorqueProfile, load_problem
 from vaultopt.reporting import compare as cmp
 from vaultopt.reporting import export as ex
@@ -22,6 +23,8 @@ from vaultopt.reporting import report as rp
 from vaultopt.reporting import runs as rn
 from vaultopt.reporting.phases import phase_events, phase_intervals
 from vaultopt.reporting.text import dominant_sense, limits_words, num, torque_sense, torque_words
+from vaultopt.results.writing import simulation_summary
+from vaultopt.solve.workflows import simulate_problem
 
 ROOT = Path(__file__).resolve().parents[1]
 SHIPPED = ROOT / "problems" / "reijne2016.toml"
@@ -363,6 +366,12 @@ def test_the_headline_height_says_it_is_not_the_bar(alt):
     head = html.split("<div class='headline'>", 1)[1].split("Decathlon points", 1)[0]
     assert f"the whole body clears {bar:.2f} m (Over the bar)" in head
     assert run.peak_height_m - bar > 1.0            # the two are metres apart
+    # the decathlon points are of the CoM height (the thesis's measure: 1437, above the points
+    # of the world record), and the box says so, with the points of the bar cleared beside them
+    points = html.split("Decathlon points", 1)[1].split("Verdict", 1)[0]
+    assert "the centre of mass's height (the thesis's measure), not a bar cleared" in points
+    assert f"for the bar every body point clears ({bar:.2f} m): 779 points" in points
+    assert ">1437<" in points
 
 
 def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
@@ -383,6 +392,7 @@ def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
     assert "no joint (nor the arms&#x27; rotation) turns faster than 573°/s" in html
     assert "changing by at most 5000 / 5000 N m per second" in html
     assert "wrists turning the pole top -46° to +46° from their take-off angle" in html
+    assert "the body (feet to shoulder) 138° to 214° from upright" in html
     assert "Free design choices" not in html                 # a simulation chooses nothing
     html = rp.report_html(opt, [hand], None, phase_events(opt), _cheap_figs([opt, hand]))
     assert "hand-tuned is a valid vault but breaks 4 limits of the problem" in html
@@ -397,3 +407,27 @@ def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
     assert re.fullmatch(r"wrist angular velocity -85\d°/s below the limit -573°/s at \d+ ms",
                         wrist), wrist
     assert "rad/s" not in html and "rad " not in html
+
+
+def test_a_different_pole_energy_at_take_off_is_said():
+    """The same take-off state, but the optimum's wrist torque at t = 0 (406 N m against -11 N m)
+    bends the planted pole further: it starts with 21 J more strain energy than the hand-tuned
+    vault, energy no run-up paid for. The comparison and the report say so (they did not)."""
+    opt = rn.load_run(ROOT / "results" / "reijne2016", label="optimal")
+    hand = rn.load_run(ROOT / "results" / "reijne2016-handtuned", label="hand-tuned")
+    dE = float(opt.col("E_pole_J")[0] - hand.col("E_pole_J")[0])
+    assert 20.0 < dE < 22.0                                       # from the trajectories
+    assert any(w.startswith("optimal starts with 21 J more strain energy in the planted pole "
+                            "(383 J against 362 J at take-off)") for w in cmp.differences(opt, hand))
+    assert any("21 J more energy in the bent pole" in w
+               for w in rp.coach_changes(opt, hand, phase_intervals(opt)))
+    assert not any("strain energy in the planted pole" in w for w in cmp.differences(opt, opt))
+
+
+def test_the_simulate_command_says_which_limits_a_valid_vault_breaks(problem):
+    """``vaultopt simulate`` printed "outcome: valid" alone for the hand-tuned vault that breaks
+    four limits of the problem (optimise's guess line, the report and summary.md said so)."""
+    text = _fmt_summary(simulation_summary(problem, simulate_problem(problem)))
+    first, second = text.splitlines()[:2]
+    assert first.startswith("outcome: valid")
+    assert second.startswith("but it breaks 4 limits of the problem: wrist torque rate -5347 N m/s")

@@ -734,6 +734,7 @@ def test_a_kept_vault_beyond_the_limits_says_so(ref):
     row = next(r for r in t.rows if r["takeoff.vx"] == -8.7)
     assert row["converged"] is True and row["outcome"] == "valid"
     assert row["missed"].startswith("valid vault, breaks limits of the problem: wrist torque rate")
+    assert rep.n_limits_broken(row) == 4        # the CLI's progress line: "valid, breaks 4 limits"
     md = rep.summary_md(t, ref)
     assert "## Valid vaults that break limits of the problem" in md
     assert "| -8.7 | 6.472 | kept: valid, breaks limits (below) |" in md

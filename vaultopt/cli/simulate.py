@@ -19,6 +19,11 @@ from vaultopt.solve.workflows import pole_calculator, simulate_problem
 
 def _fmt_summary(s: dict) -> str:
     lines = [f"outcome: {s['outcome']} — {s.get('outcome_reason', '')}"]
+    broken = s.get("limits_broken") or []
+    if broken:   # a "valid" vault beyond the athlete's limits must not read as one within them
+        lines.append(f"{'but it' if s['outcome'] == 'valid' else 'it also'} breaks "
+                     f"{len(broken)} limit{'s' if len(broken) > 1 else ''} of the problem: "
+                     + "; ".join(broken))
     if s.get("released"):
         lines.append(f"release at t = {s['release_time_s']:.3f} s; peak CoM height "
                      f"{s['peak_height_m']:.3f} m above ground at x = {s['peak_x_m']:+.3f} m "

@@ -309,7 +309,11 @@ def setup_change(a: Run, b: Run) -> dict:
     """How the pole and the take-off of ``a`` differ from ``b`` (an optimiser with a free pole,
     speed or angle changes them): dict with ``pole`` (words such as "11.5 cm shorter",
     "3.7 % stiffer", and both poles), ``speed`` (both take-off speeds and angles) and ``x``
-    (the take-off x difference, m) when they differ; empty when they are the same."""
+    (the take-off x difference, m) when they differ, and ``pole_energy`` (the strain energy in
+    the planted pole at take-off, J, and the wrist torque M1 there, N m, of both) when it differs
+    by 1 J or more: the take-off state fixes the chord, the wrist torque at t = 0 the bend, so an
+    optimum can start with energy the run-up did not pay for (``limits.takeoff_pole_energy_max``
+    bounds it). Empty when they are the same."""
     out = {}
     pa, pb = a.pole_properties, b.pole_properties
     if pa is not None and pb is not None:
@@ -331,6 +335,11 @@ def setup_change(a: Run, b: Run) -> dict:
         dx = ta["takeoff_x_m"] - tb["takeoff_x_m"]
         if abs(dx) >= 0.005:
             out["x"] = dict(dx=dx, a=ta["takeoff_x_m"], b=tb["takeoff_x_m"])
+    if all(r.has("E_pole_J") and r.has("M1_Nm") for r in (a, b)):
+        (Ea, Ma), (Eb, Mb) = ((float(r.col("E_pole_J")[0]), float(r.col("M1_Nm")[0]))
+                              for r in (a, b))
+        if math.isfinite(Ea) and math.isfinite(Eb) and abs(Ea - Eb) >= 1.0:
+            out["pole_energy"] = dict(a=Ea, b=Eb, M1_a=Ma, M1_b=Mb)
     return out
 
 
@@ -357,6 +366,14 @@ def setup_differences(a: Run, b: Run) -> list[str]:
         out.append(f"{A} takes off {abs(x['dx']) * 100:.0f} cm "
                    f"{'closer to' if x['dx'] < 0 else 'further from'} the box (arms' CoM at "
                    f"x = {x['a']:.2f} m against {x['b']:.2f} m)")
+    if "pole_energy" in ch:
+        e = ch["pole_energy"]
+        dE = e["a"] - e["b"]
+        out.append(f"{A} starts with {abs(dE):.0f} J {'more' if dE > 0 else 'less'} strain "
+                   f"energy in the planted pole ({e['a']:.0f} J against {e['b']:.0f} J at "
+                   f"take-off): its wrist torque at take-off ({e['M1_a']:.0f} against "
+                   f"{e['M1_b']:.0f} N m) bends the pole before the vault starts, energy the "
+                   "run-up did not pay for (limits.takeoff_pole_energy_max bounds it)")
     return out
 
 

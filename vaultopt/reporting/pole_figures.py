@@ -178,7 +178,7 @@ def envelope_sentence(env: Envelope) -> str:
         pk = env.peak(name)
         if pk["value"] is not None:
             parts.append(f"{words} {pk['value']:.0f} {unit} at {pk['s_m']:.2f} m from the box "
-                         f"({pk['time_s']:.2f} s after take-off)")
+                         f"({pk['time_s'] * 1e3:.0f} ms after take-off)")
     if not parts:
         return "No pole state of the vault could be solved: no load envelope."
     return "Largest loads on the pole: " + "; ".join(parts) + "."

@@ -1,4 +1,4 @@
-"""The one-page coach report (HTML with the figures embedded, printable on one A4 page) and the
+"""The coach report (HTML with the figures embedded, printable on two A4 pages) and the
 robustness analysis it quotes.
 
 * :func:`hand_tuned_baseline` — the problem's own ([torques]) profile, simulated on the fly, as
@@ -23,6 +23,7 @@ import numpy as np
 from vaultopt._version import __version__
 from vaultopt.model.athlete import REIJNE2016_SEGMENTS, Chain
 from vaultopt.model.constants import G, GROUND_Y
+from vaultopt.model.flight import decathlon_points
 from vaultopt.model.pole_catalogue import PoleCatalogue
 from vaultopt.model.takeoff import plant_summary
 from vaultopt.problem.types import Robust
@@ -33,6 +34,7 @@ from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
 from vaultopt.reporting.text import (dominant_sense, limits_words, ms, num, plant_words,
                                      senses, torque_words)
+from vaultopt.solve.limits_check import RELEASE_BODY_MAX
 from vaultopt.solve.robust import perturbed_profile, scenarios
 from vaultopt.solve.workflows import simulate_problem
 
@@ -337,6 +339,14 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
                 same = f" (the same chord at take-off, {ra:.3f} of the pole length)"
         out.append(f"Takes off {abs(x['dx']) * 100:.0f} cm "
                    f"{'closer to' if x['dx'] < 0 else 'further from'} the box{same}.")
+    if "pole_energy" in ch:
+        pe = ch["pole_energy"]
+        dE = pe["a"] - pe["b"]
+        out.append(f"Starts with <b>{abs(dE):.0f} J {'more' if dE > 0 else 'less'} energy in "
+                   f"the bent pole</b> ({pe['a']:.0f} J against {pe['b']:.0f} J at take-off): "
+                   f"the wrists' torque at take-off ({pe['M1_a']:.0f} against "
+                   f"{pe['M1_b']:.0f} N m) bends the planted pole before the vault starts. The "
+                   "model gives this energy for free; a real run-up would have to pay for it.")
     T = min(a.release_time_s, b.release_time_s)
     for j in range(1, min(a.n_joints, b.n_joints) + 1):
         out += _torque_changes(a, b, j, intervals, T)
@@ -386,6 +396,7 @@ table.rob td.lim, table.rob th:last-child { text-align: left; font-size: 6.6pt; 
 ul.cols { columns: 2; column-gap: 5mm; } ul.cols li { break-inside: avoid; }
 .small { font-size: 7.2pt; color: #333; }
 @media print { body { max-width: none; } .noprint { display: none; } }
+h2 { break-after: avoid; } tr, img, .row, .headline { break-inside: avoid; }
 """
 
 
@@ -529,8 +540,8 @@ def _problem_limits(lim, p, optimised: bool = True) -> list[str]:
     if g("release_phi_max") is not None:
         rel.append(f"the arms within {math.degrees(lim.release_phi_max):.0f}° of vertical")
     if g("release_body_min") is not None:
-        rel.append(f"the body (feet to shoulder) at least "
-                   f"{math.degrees(lim.release_body_min):.0f}° from upright (180°: upside down)")
+        rel.append(f"the body (feet to shoulder) {math.degrees(lim.release_body_min):.0f}° to "
+                   f"{math.degrees(RELEASE_BODY_MAX):.0f}° from upright (180°: upside down)")
     if rel:
         out.append("At release: " + ", ".join(rel) + ".")
     if optimised:
@@ -587,6 +598,15 @@ def _bar_words(run: Run) -> str:
             "bar in the bar zone (Over the bar)")
 
 
+def _bar_points(run: Run) -> str:
+    """", for the bar every body point clears (4.56 m): 779 points", or "" without that bar."""
+    bc = run.summary.get("bar_clearance") if isinstance(run.summary, dict) else None
+    h = (bc or {}).get("bar_height_m")
+    if h is None or not math.isfinite(h):
+        return ""
+    return f"; for the bar every body point clears ({h:.2f} m): {decathlon_points(h)} points"
+
+
 def clearance_html(run: Run) -> list[str]:
     """The bar every body point clears with the posture frozen after release
     (``model.flight.bar_clearance``, in the run's summary), as a short table."""
@@ -603,12 +623,14 @@ def clearance_html(run: Run) -> list[str]:
             "body point (see each point's line): the athlete must still move over the bar.")
     rows = []
     for n, pt in bc["points"].items():
-        y = pt.get("height_over_bar_m")
+        y, c = pt.get("height_over_bar_m"), pt.get("clearance_m")
+        above = "" if y is None or c is None or not ok else f"{c * 100:.0f} cm"
         rows.append(f"<tr><td>{e(n)}</td><td>{'' if y is None else f'{y:.2f} m'}</td>"
-                    f"<td>{e(pt.get('status', ''))}</td></tr>")
+                    f"<td>{above}</td><td>{e(pt.get('status', ''))}</td></tr>")
     return ["<h2>Over the bar</h2>", f"<p>{head}</p>",
-            "<table class='small'><tr><th>body point</th><th>height over the bar</th>"
-            "<th></th></tr>" + "".join(rows) + "</table>"]
+            "<table class='small'><tr><th>body point</th><th>its height where it crosses the "
+            "bar's plane</th><th>above that bar</th><th></th></tr>" + "".join(rows)
+            + "</table>"]
 
 
 def simplifications(run: Run) -> list[str]:
@@ -691,7 +713,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                  f"{_bar_words(run)}</span></div>"
                  f"<div>Decathlon points<br><span class='big'>{pts if pts is not None else '—'}"
                  f"</span><br><span class='small'>"
-                 + (f"IAAF table for {hv} m" if pts is not None
+                 + (f"IAAF table for {hv} m, the centre of mass's height (the thesis's "
+                    f"measure), not a bar cleared{_bar_points(run)}" if pts is not None
                     else e(f"none: {run.decathlon_points_reason}"))
                  + "</span></div>"
                  f"<div>Verdict<br><span class='big {'ok' if valid and not (nv or bl) else 'bad'}'>"

@@ -149,7 +149,7 @@ def height_figure(table, base: Problem | None = None):
         for r in rows:
             why = reason_of(r)
             if not why:
-                if _n_broken(r):     # valid, but beyond the athlete's limits: ringed
+                if n_limits_broken(r):     # valid, but beyond the athlete's limits: ringed
                     beyond = True
                     ax.plot([r[key]], [r["peak_height_m"]], ls="none", marker="o", ms=11,
                             mfc="none", mec=st["color"], mew=1.3)
@@ -318,9 +318,9 @@ def summary_md(table, base: Problem, files=()) -> str:
                  f"release at "
                  f"{best['release_time_s']:.3f} s, work {best['work_fraction']:.1%} of the "
                  f"take-off energy; `{best['result_dir']}`)"
-                 + (f": a valid vault that breaks {_n_broken(best)} limit"
-                    f"{'s' if _n_broken(best) > 1 else ''} of the problem (below)."
-                    if _n_broken(best) else "."))
+                 + (f": a valid vault that breaks {n_limits_broken(best)} limit"
+                    f"{'s' if n_limits_broken(best) > 1 else ''} of the problem (below)."
+                    if n_limits_broken(best) else "."))
         edge = [key_label(a.key, base)[0] for a in table.axes
                 if len(a.values) > 1 and best[a.key] in (a.values[0], a.values[-1])]
         if edge:
@@ -343,7 +343,7 @@ def summary_md(table, base: Problem, files=()) -> str:
                 at = ", ".join(_value_text(k, kb[k], base) for k in keys)
                 same = next((r for r in table.of("reoptimised")
                              if all(r[k] == kb[k] for k in keys) and sw.feasible(r)), None)
-                nb = _n_broken(kb)
+                nb = n_limits_broken(kb)
                 L.append(f"With the technique kept (the problem's own torques) the best is "
                          f"{kb['peak_height_m']:.3f} m, at {at}"
                          + (f", a valid vault that breaks {nb} limit{'s' if nb > 1 else ''} of "
@@ -386,7 +386,7 @@ def summary_md(table, base: Problem, files=()) -> str:
                 cells.append((f"{h:.3f}" if math.isfinite(h) else "–") + ("" if ok else " ✗"))
                 if not ok:
                     notes.append(f"{_TECH_WORD[t]}: {reason_of(r)}")
-                elif _n_broken(r):
+                elif n_limits_broken(r):
                     notes.append(f"{_TECH_WORD[t]}: valid, breaks limits (below)")
             L.append(f"| {_fmt(v)} | " + " | ".join(cells) + f" | {'; '.join(notes)} |")
         steps = _steps(table, key)
@@ -394,7 +394,7 @@ def summary_md(table, base: Problem, files=()) -> str:
             L += ["", steps]
         L += ["", "✗: not a valid vault (kept: the height of that failed vault; re-optimised: "
                   "of the closest vault found)."]
-    beyond = [r for r in table.rows if sw.feasible(r) and _n_broken(r)]
+    beyond = [r for r in table.rows if sw.feasible(r) and n_limits_broken(r)]
     if beyond:
         L += ["", "## Valid vaults that break limits of the problem", "",
               "They release towards the mat and peak over the bar zone, but the torques break a "
@@ -420,7 +420,7 @@ def summary_md(table, base: Problem, files=()) -> str:
     return "\n".join(L) + "\n"
 
 
-def _n_broken(row) -> int:
+def n_limits_broken(row) -> int:
     """How many limits a valid kept vault breaks (its ``missed`` words; 0 otherwise)."""
     m = row.get("missed") or ""
     pre = sw.BREAKS_LIMITS

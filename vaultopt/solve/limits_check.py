@@ -129,6 +129,12 @@ class Violation:
             v, b = _pair(100.0 * self.value, 100.0 * self.bound)
             return (f"positive joint work {v} % of the take-off energy, {side} the limit {b} % "
                     f"{when}")
+        if self.key in ("bar_x_min", "bar_x_max"):   # checked at release, of the flight's peak
+            v, b = _pair(self.value, self.bound)
+            where = ("short of the zone (on the box's side)" if self.value > self.bound
+                     else "beyond the zone (towards the mat)")
+            return (f"{self.quantity}: the flight's peak at x = {v} m, {where}, whose edge is "
+                    f"at x = {b} m (the flight from the release {when})")
         value, bound, unit = self.value, self.bound, self.unit
         if readable and unit in READABLE_UNITS:
             unit = READABLE_UNITS[unit]
