@@ -418,7 +418,8 @@ def test_a_different_pole_energy_at_take_off_is_said():
     dE = float(opt.col("E_pole_J")[0] - hand.col("E_pole_J")[0])
     assert 20.0 < dE < 22.0                                       # from the trajectories
     assert any(w.startswith("optimal starts with 21 J more strain energy in the planted pole "
-                            "(383 J against 362 J at take-off)") for w in cmp.differences(opt, hand))
+                            "(383 J against 362 J at take-off: the wrists' torque at take-off, "
+                            "406 against -11 N m,") for w in cmp.differences(opt, hand))
     assert any("21 J more energy in the bent pole" in w
                for w in rp.coach_changes(opt, hand, phase_intervals(opt)))
     assert not any("strain energy in the planted pole" in w for w in cmp.differences(opt, opt))

@@ -367,14 +367,21 @@ def setup_differences(a: Run, b: Run) -> list[str]:
                    f"{'closer to' if x['dx'] < 0 else 'further from'} the box (arms' CoM at "
                    f"x = {x['a']:.2f} m against {x['b']:.2f} m)")
     if "pole_energy" in ch:
-        e = ch["pole_energy"]
-        dE = e["a"] - e["b"]
-        out.append(f"{A} starts with {abs(dE):.0f} J {'more' if dE > 0 else 'less'} strain "
-                   f"energy in the planted pole ({e['a']:.0f} J against {e['b']:.0f} J at "
-                   f"take-off): its wrist torque at take-off ({e['M1_a']:.0f} against "
-                   f"{e['M1_b']:.0f} N m) bends the pole before the vault starts, energy the "
-                   "run-up did not pay for (limits.takeoff_pole_energy_max bounds it)")
+        amount, detail = pole_energy_words(ch["pole_energy"])
+        out.append(f"{A} starts with {amount} strain energy in the planted pole ({detail}), "
+                   "energy the run-up did not pay for (limits.takeoff_pole_energy_max bounds it)")
     return out
+
+
+def pole_energy_words(e: dict) -> tuple[str, str]:
+    """A different strain energy at take-off (``setup_change``'s ``pole_energy``) in words:
+    ("21 J more", "383 J against 362 J at take-off: the wrists' torque at take-off, 406 against
+    -11 N m, bends the planted pole before the vault starts")."""
+    dE = e["a"] - e["b"]
+    return (f"{abs(dE):.0f} J {'more' if dE > 0 else 'less'}",
+            f"{e['a']:.0f} J against {e['b']:.0f} J at take-off: the wrists' torque at take-off, "
+            f"{e['M1_a']:.0f} against {e['M1_b']:.0f} N m, bends the planted pole before the "
+            "vault starts")
 
 
 def differences(a: Run, b: Run) -> list[str]:

@@ -27,7 +27,7 @@ from vaultopt.model.flight import decathlon_points
 from vaultopt.model.pole_catalogue import PoleCatalogue
 from vaultopt.model.takeoff import plant_summary
 from vaultopt.problem.types import Robust
-from vaultopt.reporting.compare import robust_rows, setup_change
+from vaultopt.reporting.compare import pole_energy_words, robust_rows, setup_change
 from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.pole_figures import envelope_section_html
@@ -340,13 +340,9 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
         out.append(f"Takes off {abs(x['dx']) * 100:.0f} cm "
                    f"{'closer to' if x['dx'] < 0 else 'further from'} the box{same}.")
     if "pole_energy" in ch:
-        pe = ch["pole_energy"]
-        dE = pe["a"] - pe["b"]
-        out.append(f"Starts with <b>{abs(dE):.0f} J {'more' if dE > 0 else 'less'} energy in "
-                   f"the bent pole</b> ({pe['a']:.0f} J against {pe['b']:.0f} J at take-off): "
-                   f"the wrists' torque at take-off ({pe['M1_a']:.0f} against "
-                   f"{pe['M1_b']:.0f} N m) bends the planted pole before the vault starts. The "
-                   "model gives this energy for free; a real run-up would have to pay for it.")
+        amount, detail = pole_energy_words(ch["pole_energy"])
+        out.append(f"Starts with <b>{amount} energy in the bent pole</b> ({detail}). The model "
+                   "gives this energy for free; a real run-up would have to pay for it.")
     T = min(a.release_time_s, b.release_time_s)
     for j in range(1, min(a.n_joints, b.n_joints) + 1):
         out += _torque_changes(a, b, j, intervals, T)
