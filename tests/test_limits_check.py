@@ -284,5 +284,10 @@ def test_a_violation_reads_in_degrees_and_ms_and_survives_its_file():
     assert short.readable_words == ("peak position (bar zone): the flight's peak at x = 0.0449 "
                                     "m, short of the zone (on the box's side), whose edge is at "
                                     "x = 0 m (the flight from the release at 920 ms)")
+    none_left = Violation("M2_omega0", "shoulder torque", 434.0, 0.0, 0.878, "N m",
+                          "its torque-velocity limit")
+    assert none_left.readable_words == ("shoulder torque 434 N m at 878 ms, the joint turning "
+                                        "faster than the speed at which the torque-velocity "
+                                        "limit leaves it no torque")   # not "above ... 0 N m"
     m = Violation("M2_max", "shoulder torque", 315.0, 310.0, 0.6, "N m")
     assert m.readable_words == "shoulder torque 315 N m above the limit 310 N m at 600 ms"

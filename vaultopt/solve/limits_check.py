@@ -135,6 +135,10 @@ class Violation:
                      else "beyond the zone (towards the mat)")
             return (f"{self.quantity}: the flight's peak at x = {v} m, {where}, whose edge is "
                     f"at x = {b} m (the flight from the release {when})")
+        if re.fullmatch(r"M\d+_omega0", self.key) and self.bound == 0.0:
+            v, _ = _pair(self.value, self.bound)   # "above its limit 0 N m" said nothing
+            return (f"{self.quantity} {v} {self.unit} {when}, the joint turning faster than the "
+                    f"speed at which the torque-velocity limit leaves it no torque")
         value, bound, unit = self.value, self.bound, self.unit
         if readable and unit in READABLE_UNITS:
             unit = READABLE_UNITS[unit]
