@@ -9,6 +9,7 @@ arithmetic.
 """
 
 import math
+import re
 from pathlib import Path
 
 import casadi as ca
@@ -271,6 +272,37 @@ def test_joint_limits_hold_between_the_points():
     got = g[b.start:b.start + b.size] * b.scale
     te = np.array([tr.mesh_t[i] + t * tr.frac[i] for i in range(tr.N) for t in BETWEEN_TAU])
     assert got == pytest.approx(cubic(te * T), abs=1e-12)
+
+
+def test_violation_words_say_between_the_points_once_and_without_exponents():
+    """The NLP's violation words (an infeasible verdict's "misses ..."): a limit broken between
+    the collocation points says so (the stiff-pole verdict read "shoulder torque above its
+    torque-velocity limit by 985 N m at t = 0.217 s; ... by 981 N m at t = 0.222 s", the same
+    words twice), no text is listed twice, and no number reads "1.03e+03"."""
+    from vaultopt.solve.collocation import Spec, Transcription
+    p = load_problem(ROOT / "problems" / "reijne2016.toml")
+    d = p.to_dict()
+    d.setdefault("optimisation", {})["mesh_intervals"] = 2
+    p = problem_from_dict(d)
+    m = VaultModel(p.athlete.segments)
+    tr = Transcription(Spec(model=m, stiffness=p.pole.stiffness, length=p.pole.length,
+                            inv_axial=0.0, x0=p.takeoff_state, limits=p.limits,
+                            opt=p.optimisation))
+    n_knots = tr.unpack(tr.pack({"T": [1.0]}))["U"].shape[0]
+    U = np.zeros((n_knots, m.nu))
+    U[:, 1] = 1500.0                     # shoulder torque far beyond every Hill limit
+    Xm = np.zeros((tr.N + 1, m.nx))
+    Xc = np.zeros((tr.N * tr.d, m.nx))
+    Xm[:, m.nq + 3] = Xc[:, m.nq + 3] = 10.0   # the shoulder turning at 10 rad/s, shortening
+    w = tr.pack({"T": [1.0], "H": tr.frac, "X_mesh": Xm, "X_col": Xc, "U": U})
+    words = tr.violations(w, top=50)
+    hill = [t for t in words if "torque-velocity limit" in t]
+    assert any(t.endswith("(between collocation points)") for t in hill), words
+    assert len(words) == len(set(words))
+    assert not any("e+0" in t for t in words), words
+    work = next(t for t in words if t.startswith("total positive joint work"))
+    assert re.fullmatch(r"total positive joint work beyond 20% of the take-off energy by \d+ J",
+                        work), work                  # it read "1875 J > 0 J": a 0 J limit
 
 
 # -------------------------------------------------------------------- the bar_clearance objective

@@ -1119,12 +1119,17 @@ class Transcription:
             elif b.name == "elliptic":
                 txt = (f"pole equations not satisfied{when} (elliptic-integral residual "
                        f"{viol[k]:.2g})")
+            elif b.name == "work":   # g = W - fraction E0 <= 0: the excess, not "> 0 J"
+                txt = f"{b.words} by {val[k]:.0f} J"
             elif b.name.startswith("hill"):
-                txt = f"{b.words} by {val[k]:.3g} N m{when}"
+                by = f"{val[k]:.0f}" if abs(val[k]) >= 1000 else f"{val[k]:.3g}"   # no 1.03e+03
+                txt = f"{b.words} by {by} N m{when}"
             elif equation and b.unit:
                 txt = f"{b.words} {val[k]:.4g} {b.unit} instead of {lo[k]:.4g} {b.unit}{when}"
             elif equation:
                 txt = f"{b.words} not satisfied{when} (residual {viol[k]:.2g})"
+            if b.name.endswith("_between"):   # the same limit as at the points, elsewhere
+                txt += " (between collocation points)"
             # limits (inequalities) first: they say what the problem asks that cannot be met;
             # the equations' residuals follow
             found.append((0 if not equation or b.name.startswith("release") else 1,
@@ -1142,7 +1147,8 @@ class Transcription:
         book = ("take-off state", "interval length", "joint power split")
         main = [f for f in found if not f[2].startswith(book)]
         found = sorted(main) if main else sorted(found)
-        return [t for _, _, t in found[:top]]
+        texts = list(dict.fromkeys(t for _, _, t in found))   # two blocks can say the same
+        return texts[:top]
 
     # ------------------------------------------------------------------ solving
     def derivatives(self):
