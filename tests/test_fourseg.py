@@ -242,11 +242,9 @@ def test_work_rule_between_the_points():
     assert abs(fine - exact) < abs(coarse - exact)
 
 
-def test_joint_limits_hold_between_the_points():
-    """The shoulder's torque-velocity, range and rate limits are also imposed on the state
-    polynomial between the collocation points; the interpolation there is exact for the
-    interval's polynomial (a cubic in time reproduced at the extra points)."""
-    from vaultopt.solve.collocation import BETWEEN_TAU, Spec, Transcription
+def _two_interval_transcription():
+    """(model, Transcription) of the reference problem on a 2-interval mesh."""
+    from vaultopt.solve.collocation import Spec, Transcription
     p = load_problem(ROOT / "problems" / "reijne2016.toml")
     d = p.to_dict()
     d.setdefault("optimisation", {})["mesh_intervals"] = 2
@@ -255,6 +253,15 @@ def test_joint_limits_hold_between_the_points():
     tr = Transcription(Spec(model=m, stiffness=p.pole.stiffness, length=p.pole.length,
                             inv_axial=0.0, x0=p.takeoff_state, limits=p.limits,
                             opt=p.optimisation))
+    return m, tr
+
+
+def test_joint_limits_hold_between_the_points():
+    """The shoulder's torque-velocity, range and rate limits are also imposed on the state
+    polynomial between the collocation points; the interpolation there is exact for the
+    interval's polynomial (a cubic in time reproduced at the extra points)."""
+    from vaultopt.solve.collocation import BETWEEN_TAU
+    m, tr = _two_interval_transcription()
     names = {b.name for b in tr._blocks}
     for n in ("hill_pos2_between", "hill_neg2_between", "theta2_between", "omega1_between"):
         assert n in names
@@ -279,15 +286,7 @@ def test_violation_words_say_between_the_points_once_and_without_exponents():
     the collocation points says so (the stiff-pole verdict read "shoulder torque above its
     torque-velocity limit by 985 N m at t = 0.217 s; ... by 981 N m at t = 0.222 s", the same
     words twice), no text is listed twice, and no number reads "1.03e+03"."""
-    from vaultopt.solve.collocation import Spec, Transcription
-    p = load_problem(ROOT / "problems" / "reijne2016.toml")
-    d = p.to_dict()
-    d.setdefault("optimisation", {})["mesh_intervals"] = 2
-    p = problem_from_dict(d)
-    m = VaultModel(p.athlete.segments)
-    tr = Transcription(Spec(model=m, stiffness=p.pole.stiffness, length=p.pole.length,
-                            inv_axial=0.0, x0=p.takeoff_state, limits=p.limits,
-                            opt=p.optimisation))
+    m, tr = _two_interval_transcription()
     n_knots = tr.unpack(tr.pack({"T": [1.0]}))["U"].shape[0]
     U = np.zeros((n_knots, m.nu))
     U[:, 1] = 1500.0                     # shoulder torque far beyond every Hill limit
