@@ -14,6 +14,7 @@ import pytest
 from vaultopt.model.torques import TorqueProfile
 from vaultopt.problem import load_problem, problem_from_dict
 from vaultopt.problem.tables import LIMITS, limit_keys
+from vaultopt.results.store import dumps_json
 from vaultopt.solve import workflows as wf
 from vaultopt.solve.limits_check import ABS_TOL, VERIFY_REL, Violation, check_limits
 from vaultopt.solve.simulate import SimResult
@@ -277,6 +278,10 @@ def test_a_violation_reads_in_degrees_and_ms_and_survives_its_file():
     r = Violation("beta_min", "wrist angle change", -0.976, -0.8, 0.5, "rad", "the limit")
     assert r.readable_words == "wrist angle change -55.9° below the limit -45.8° at 500 ms"
     assert Violation.from_dict(r.to_dict()) == r
+    # a lost value (NaN: null in the result's JSON) still reads back, and reads
+    lost = Violation("omega_max", "wrist angular velocity", math.nan, -10.0, 0.9, "rad/s")
+    back = Violation.from_dict(json.loads(dumps_json(lost.to_dict())))
+    assert math.isnan(back.value) and back.readable_words.startswith("wrist angular velocity nan")
     fast = Violation("omega_max", "wrist angular velocity", -28.0, -10.0, 0.886, "rad/s")
     assert fast.readable_words == ("wrist angular velocity -1604°/s below the limit -573°/s "
                                    "at 886 ms")                  # not "-1.6e+03°/s"

@@ -154,9 +154,11 @@ class Violation:
 
     @classmethod
     def from_dict(cls, d: dict) -> "Violation":
-        """The inverse of :meth:`to_dict`."""
-        return cls(key=d["key"], quantity=d["quantity"], value=float(d["value"]),
-                   bound=float(d["bound"]), time=float(d["time_s"]), unit=d["unit"],
+        """The inverse of :meth:`to_dict`; null (a lost value, NaN in the file's JSON) is NaN."""
+        def f(x):
+            return float("nan") if x is None else float(x)
+        return cls(key=d["key"], quantity=d["quantity"], value=f(d["value"]),
+                   bound=f(d["bound"]), time=f(d["time_s"]), unit=d["unit"],
                    limit=d.get("limit", "the limit"))
 
     def __str__(self):
