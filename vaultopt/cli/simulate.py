@@ -10,7 +10,7 @@ from vaultopt.cli.errors import UserError
 from vaultopt.model.pole import SPRING_PLACEMENTS, Spring
 from vaultopt.problem.parse import load_problem
 from vaultopt.problem.torques_csv import load_torques_csv
-from vaultopt.reporting.text import clearance_words, plant_words
+from vaultopt.reporting.text import clearance_words, counted, plant_words
 from vaultopt.results.store import check_out_dir, dumps_json
 from vaultopt.results.writing import (check_torques_origin, replay, simulation_summary,
                                       write_simulation)
@@ -22,8 +22,7 @@ def _fmt_summary(s: dict) -> str:
     broken = s.get("limits_broken") or []
     if broken:   # a "valid" vault beyond the athlete's limits must not read as one within them
         lines.append(f"{'but it' if s['outcome'] == 'valid' else 'it also'} breaks "
-                     f"{len(broken)} limit{'s' if len(broken) > 1 else ''} of the problem: "
-                     + "; ".join(broken))
+                     f"{counted(len(broken), 'limit')} of the problem: " + "; ".join(broken))
     if s.get("released"):
         lines.append(f"release at t = {s['release_time_s']:.3f} s; peak CoM height "
                      f"{s['peak_height_m']:.3f} m above ground at x = {s['peak_x_m']:+.3f} m "

@@ -12,6 +12,7 @@ from vaultopt.cli.errors import UserError
 from vaultopt.problem.keys import set_keys
 from vaultopt.problem.parse import load_problem
 from vaultopt.reporting.sweep_report import n_limits_broken, near_best, reason_of, sweep_to_dir
+from vaultopt.reporting.text import counted
 from vaultopt.results.sweep_store import finished_points
 from vaultopt.solve.sweep import (TECHNIQUE_CHOICES, SweepError, default_workers, feasible,
                                   parse_vary)
@@ -107,7 +108,7 @@ def cmd_sweep(a) -> int:
             h = row["peak_height_m"]
             nb = n_limits_broken(row)
             state = ("valid" if feasible(row) and not nb
-                     else f"valid, breaks {nb} limit{'s' if nb > 1 else ''}" if feasible(row)
+                     else f"valid, breaks {counted(nb, 'limit')}" if feasible(row)
                      else reason_of(row))
             bar.write(f"  {vals}  {row['technique']:11s} {h:7.3f} m  {state}  "
                       f"({row['wall_s']:.1f} s)", file=sys.stderr)
@@ -154,8 +155,8 @@ def _report(table, prob, out):
         nb = n_limits_broken(best)
         print(f"best ({best['technique']}): {vals} -> peak CoM height "
               f"{best['peak_height_m']:.3f} m at x = {best['peak_x_m']:+.3f} m"
-              + (f", a valid vault that breaks {nb} limit{'s' if nb > 1 else ''} of the "
-                 "problem (summary.md)" if nb else ""))
+              + (f", a valid vault that breaks {counted(nb, 'limit')} of the problem "
+                 "(summary.md)" if nb else ""))
         _, ranges = near_best(table)
         print("within 5 cm of the best: " + ", ".join(
             f"{k} = {lo:g} only" if lo == hi else f"{k} in [{lo:g}, {hi:g}]"

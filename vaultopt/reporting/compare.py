@@ -24,7 +24,8 @@ from vaultopt.model.takeoff import plant_summary, speed_angle
 from vaultopt.results import store as res_io
 from vaultopt.reporting import figures as fg
 from vaultopt.reporting.runs import Run, joint_name
-from vaultopt.reporting.text import limits_words, ms, num, senses, torque_sense, torque_words
+from vaultopt.reporting.text import (counted, limits_words, ms, num, senses, torque_sense,
+                                     torque_words)
 
 # ============================================================================ the table
 @dataclass(frozen=True)
@@ -473,7 +474,7 @@ def robust_rows(rb: dict) -> list[tuple]:
         if e["outcome"] != "valid":
             return e["outcome"].replace("_", " ")
         b = limits_words(e)
-        return f"breaks {len(b)} limit{'' if len(b) == 1 else 's'} ({b[0]})"
+        return f"breaks {counted(len(b), 'limit')} ({b[0]})"
     return [(r["case"], r["resimulated_peak_height_m"], word(r),
              p["resimulated_peak_height_m"], word(p))
             for r, p in zip(rb["scenarios"], rb["plain"]["scenarios"])]

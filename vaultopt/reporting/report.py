@@ -32,8 +32,8 @@ from vaultopt.reporting.figures import figure_bytes
 from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
-from vaultopt.reporting.text import (dominant_sense, limits_words, ms, num, plant_words,
-                                     senses, torque_words)
+from vaultopt.reporting.text import (counted, dominant_sense, limits_words, ms, num,
+                                     plant_words, senses, torque_words)
 from vaultopt.solve.limits_check import RELEASE_BODY_MAX
 from vaultopt.solve.robust import perturbed_profile, scenarios
 from vaultopt.solve.workflows import simulate_problem
@@ -212,7 +212,7 @@ def robustness_sentence(rob: dict | None) -> str:
     nb = limits_words(rob["nominal"])
     if nb:
         parts.append(f"As planned, the re-simulated vault already breaks "
-                     f"{_count(nb, 'limit')} ({nb[0]}{', ...' if len(nb) > 1 else ''}).")
+                     f"{counted(len(nb), 'limit')} ({nb[0]}{', ...' if len(nb) > 1 else ''}).")
     if within:
         worst = max(within, key=lambda c: c["loss_m"])
         if worst["loss_m"] > 0:
@@ -226,7 +226,7 @@ def robustness_sentence(rob: dict | None) -> str:
         parts.append("No variation stays a valid vault within the limits.")
     if breaking:
         higher = [c for c in breaking if c["loss_m"] is not None and c["loss_m"] < -0.005]
-        parts.append(f"{_count(breaking, 'variation')} of {len(cases)} "
+        parts.append(f"{counted(len(breaking), 'variation')} of {len(cases)} "
                      f"{'reaches' if len(breaking) == 1 else 'reach'} the bar zone only by "
                      "breaking a limit of the problem ("
                      + "; ".join(c["description"] for c in breaking) + ")"
@@ -236,17 +236,12 @@ def robustness_sentence(rob: dict | None) -> str:
         kinds = {}
         for c in bad:
             kinds.setdefault(c["outcome"].replace("_", " "), []).append(c["description"])
-        parts.append(f"{_count(bad, 'variation')} of {len(cases)} "
+        parts.append(f"{counted(len(bad), 'variation')} of {len(cases)} "
                      f"{'is' if len(bad) == 1 else 'are'} not a valid vault ("
                      + "; ".join(f"{k}: {', '.join(v)}" for k, v in kinds.items()) + ").")
     elif not breaking:
         parts.append(f"All {len(cases)} variations remain valid vaults.")
     return " ".join(parts)
-
-
-def _count(items, noun):
-    n = len(items)
-    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 # ============================================================================ words
@@ -580,10 +575,16 @@ def pole_paragraphs_html(summary: dict) -> list[str]:
     return out
 
 
+def _frozen_bar(run: Run) -> dict | None:
+    """The run's ``bar_clearance`` (the bar every body point clears with the posture frozen
+    after release; ``model.flight.bar_clearance``), or None."""
+    return run.summary.get("bar_clearance") if isinstance(run.summary, dict) else None
+
+
 def _bar_words(run: Run) -> str:
     """Under the headline height: the bar the whole body clears with the posture frozen
     (the CoM's peak is metres above it; "Over the bar" has the table), or ""."""
-    bc = run.summary.get("bar_clearance") if isinstance(run.summary, dict) else None
+    bc = _frozen_bar(run)
     if not bc or not bc.get("points"):
         return ""
     h = bc.get("bar_height_m")
@@ -596,7 +597,7 @@ def _bar_words(run: Run) -> str:
 
 def _bar_points(run: Run) -> str:
     """", for the bar every body point clears (4.56 m): 779 points", or "" without that bar."""
-    bc = run.summary.get("bar_clearance") if isinstance(run.summary, dict) else None
+    bc = _frozen_bar(run)
     h = (bc or {}).get("bar_height_m")
     if h is None or not math.isfinite(h):
         return ""
@@ -606,7 +607,7 @@ def _bar_points(run: Run) -> str:
 def clearance_html(run: Run) -> list[str]:
     """The bar every body point clears with the posture frozen after release
     (``model.flight.bar_clearance``, in the run's summary), as a short table."""
-    bc = run.summary.get("bar_clearance") if isinstance(run.summary, dict) else None
+    bc = _frozen_bar(run)
     if not bc or not bc.get("points"):
         return []
     e = html.escape
@@ -638,7 +639,7 @@ def simplifications(run: Run) -> list[str]:
         out[0] = (f"The plant takes {100 * loss:.0f} % of the kinetic energy (as the problem "
                   "file says); no energy is lost in the pole itself or in the athlete's joints, "
                   "so predicted heights are still somewhat optimistic.")
-    bc = run.summary.get("bar_clearance") if isinstance(run.summary, dict) else None
+    bc = _frozen_bar(run)
     if bc and bc.get("points"):                      # the report's "Over the bar" section
         out[3] = ("After release the body is followed with its posture frozen (centre of mass in "
                   "free flight, the whole body turning at a constant rate): the bar each body "

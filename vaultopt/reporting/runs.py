@@ -24,7 +24,7 @@ from vaultopt.problem.parse import load_problem, problem_from_dict
 from vaultopt.problem.validate import ProblemError
 from vaultopt.results import store as res_io
 from vaultopt.results.writing import simulation_summary, trajectory_columns
-from vaultopt.reporting.text import limits_words
+from vaultopt.reporting.text import counted, limits_words
 from vaultopt.solve.workflows import simulate_problem
 
 if sys.version_info >= (3, 11):
@@ -136,12 +136,11 @@ class Run:
         """A valid simulated vault that breaks limits of the problem, in words (None
         otherwise): it releases towards the mat and peaks over the bar zone, but it is not a
         vault the athlete could do within the problem's strength and range limits."""
-        b = [] if self.kind == "optimise" else limits_words(self.summary)
-        if not self.valid or not b:
+        if not self.valid or not self.limits_broken:
             return None
+        b = limits_words(self.summary)       # as people read them: degrees, ms
         more = f" and {len(b) - 2} more" if len(b) > 2 else ""
-        return (f"breaks {len(b)} limit{'s' if len(b) > 1 else ''} of the problem: "
-                + "; ".join(b[:2]) + more)
+        return f"breaks {counted(len(b), 'limit')} of the problem: " + "; ".join(b[:2]) + more
 
     @property
     def not_verified(self) -> str | None:

@@ -26,6 +26,7 @@ from vaultopt.problem.keys import key_label
 from vaultopt.problem.parse import load_problem
 from vaultopt.problem.types import Problem
 from vaultopt.reporting.figures import COLORS, figure_files, new_figure, styled
+from vaultopt.reporting.text import counted
 from vaultopt.results.store import dumps_json
 from vaultopt.results.sweep_store import SweepStore
 from vaultopt.solve import sweep as sw
@@ -318,9 +319,8 @@ def summary_md(table, base: Problem, files=()) -> str:
                  f"release at "
                  f"{best['release_time_s']:.3f} s, work {best['work_fraction']:.1%} of the "
                  f"take-off energy; `{best['result_dir']}`)"
-                 + (f": a valid vault that breaks {n_limits_broken(best)} limit"
-                    f"{'s' if n_limits_broken(best) > 1 else ''} of the problem (below)."
-                    if n_limits_broken(best) else "."))
+                 + (f": a valid vault that breaks {counted(n_limits_broken(best), 'limit')} of "
+                    "the problem (below)." if n_limits_broken(best) else "."))
         edge = [key_label(a.key, base)[0] for a in table.axes
                 if len(a.values) > 1 and best[a.key] in (a.values[0], a.values[-1])]
         if edge:
@@ -346,8 +346,8 @@ def summary_md(table, base: Problem, files=()) -> str:
                 nb = n_limits_broken(kb)
                 L.append(f"With the technique kept (the problem's own torques) the best is "
                          f"{kb['peak_height_m']:.3f} m, at {at}"
-                         + (f", a valid vault that breaks {nb} limit{'s' if nb > 1 else ''} of "
-                            "the problem (below)" if nb else "")
+                         + (f", a valid vault that breaks {counted(nb, 'limit')} of the "
+                            "problem (below)" if nb else "")
                          + (f"; re-optimised there: {same['peak_height_m']:.3f} m "
                             f"({same['peak_height_m'] - kb['peak_height_m']:+.3f} m)"
                             if same is not None else "") + ".")

@@ -156,6 +156,11 @@ def clearance_words(bc: dict) -> str:
             f"every body point ({', '.join(miss)}: not over the bar's plane after release)")
 
 
+def counted(n: int, noun: str) -> str:
+    """"1 limit", "4 limits": a count and its noun."""
+    return f"{n} {noun}{'' if n == 1 else 's'}"
+
+
 def ms(t: float) -> str:
     """A time from take-off as people read it in reports: "871 ms" (t in s)."""
     return f"{num(1e3 * t, '.0f')} ms"
