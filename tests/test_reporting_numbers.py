@@ -394,6 +394,10 @@ def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
     assert "wrists turning the pole top -46° to +46° from their take-off angle" in html
     assert "the body (feet to shoulder) 138° to 214° from upright" in html
     assert "Free design choices" not in html                 # a simulation chooses nothing
+    # the side-by-side vault figure says it too (its title read "hand-tuned: 6.47 m")
+    titles = [ax.get_title() for ax in fg.vault_diagrams([opt, hand]).axes[:2]]
+    assert titles[0].splitlines()[0] == "optimal: 6.61 m", titles    # verified: nothing added
+    assert titles[1].splitlines()[0] == "hand-tuned: 6.47 m (breaks limits)", titles
     html = rp.report_html(opt, [hand], None, phase_events(opt), _cheap_figs([opt, hand]))
     assert "hand-tuned is a valid vault but breaks 4 limits of the problem" in html
     # the release times in ms, as the difference ("3 ms later (0.92 s against 0.92 s)")

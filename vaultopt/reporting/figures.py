@@ -345,6 +345,16 @@ def _size_for(xl, yl, w, extra_w=0.0, extra_h=0.7, h_max=7.5):
     return w + extra_w, min(w * aspect + extra_h, h_max)
 
 
+def _verdict_note(run) -> str:
+    """", not verified" or ", breaks limits" after a valid run's outcome, as the report's
+    verdict says (docs/reports.md); "" otherwise."""
+    if getattr(run, "not_verified", None):
+        return ", not verified"
+    if getattr(run, "breaks_limits", None):
+        return ", breaks limits"
+    return ""
+
+
 @styled
 def vault_diagram(run, every: float = 0.1, w=5.0) -> Figure:
     """The vault diagram of thesis fig. 6.4 for one run."""
@@ -354,10 +364,7 @@ def vault_diagram(run, every: float = 0.1, w=5.0) -> Figure:
     ax = fig.add_subplot()
     _scene(ax, [run], xl, yl)
     out = str(getattr(run, "outcome", run.summary.get("outcome", ""))).replace("_", " ")
-    if getattr(run, "not_verified", None):      # as the report's verdict (docs/reports.md)
-        out += ", not verified"
-    elif getattr(run, "breaks_limits", None):
-        out += ", breaks limits"
+    out += _verdict_note(run)
     pole = pole_text(run)
     draw_vault(ax, run, every, shapes=shapes,
                title=f"{_label(run)} — {out}"
@@ -386,6 +393,8 @@ def vault_diagrams(runs, every: float = 0.1) -> Figure:
         out = getattr(r, "outcome", "")
         if out and out != "valid":
             ttl += f" ({str(out).replace('_', ' ')})"
+        elif _verdict_note(r):     # a valid vault beside the other must say what it is not
+            ttl += f" ({_verdict_note(r)[2:]})"
         pole = pole_text(r)
         if pole:   # a pole with a spring: the spring on a line of its own (panel width)
             ttl += "\n" + pole.replace(", spring", ",\nspring")
