@@ -16,11 +16,11 @@ from vaultopt.solve.optimise import _spec, guess_from_trajectory, optimise
 
 from test_optimise import REF
 
-#: the reference optimum (problems/reijne2016.toml, mesh 12) of the NLP with every number built
-#: in as a constant: branch wt-fourseg (commit 3d5a8cc, the joint limits also between the
-#: collocation points, before the parameters); 6.609254953836303 m without the between-point
-#: limits (commit 2dace27, 59 Ipopt iterations)
-REFERENCE_PEAK_M = 6.609287992038806
+#: the reference optimum (problems/reijne2016.toml, mesh 12), the wrist torque at take-off
+#: fixed to the profile's -11 N m (2026-12-24; 35 Ipopt iterations). With M1(0) free, the
+#: parametrised NLP had reproduced the NLP with every number built in as a constant (branch
+#: wt-fourseg, commit 3d5a8cc) to 1e-9 m: 6.609287992038806 m
+REFERENCE_PEAK_M = 6.572534011709771
 
 
 def tiny(**changes):
@@ -45,7 +45,9 @@ CHANGED = dict(pole={"stiffness": 2700.0, "length": 4.45, "axial_stiffness": 4e6
                        "work_fraction_max": 0.25, "release_body_min": 2.3, "bar_x_max": 0.4,
                        "theta_max": 3.0, "ground_clearance": 0.05},
                optimisation={"T_max": 1.4},
-               simulation={"release_chord_ratio": 0.985})
+               simulation={"release_chord_ratio": 0.985},
+               # the wrist torque at take-off (the profile's first M1)
+               torques={"M1": [30.0] + list(load_problem(REF).torques.M[1:, 0])})
 
 
 @pytest.mark.parametrize("free", [(), ("stiffness", "length", "speed", "angle")])
@@ -80,6 +82,12 @@ def test_reused_nlp_equals_one_built_with_the_numbers(free):
     assert any("25%" in bl.words for bl in reused._blocks if bl.name == "work")
     # the other problem's numbers, not the first one's, are the parameters
     assert reused.p[0] == 2700.0 and tra.p[0] == 2522.0
+    # the wrist torque at take-off is a parameter, and U[0, 0]'s bounds hold it
+    i = fresh._offsets()["U"][0]
+    for tr, prob, m1 in ((fresh, b, 30.0), (tra, a, -11.0)):
+        assert prob.takeoff_wrist_torque == m1
+        assert tr.lbw[i] == tr.ubw[i] == pytest.approx(m1 / prob.limits.M1_max, rel=1e-12)
+        assert tr.lbw[i + 1] < tr.ubw[i + 1]                 # the shoulder's is free
 
 
 def test_structure_key_names_the_shape():
@@ -102,8 +110,8 @@ def test_structure_key_names_the_shape():
 
 
 def test_reference_optimum_unchanged_and_reused():
-    """The parametrised NLP reproduces the reference optimum of the NLP with its numbers built
-    in (6.609 m) to 1e-6 m; a second optimise of the same structure with another pole reuses
+    """The parametrised NLP reproduces the reference optimum (6.573 m; see REFERENCE_PEAK_M)
+    to 1e-6 m; a second optimise of the same structure with another pole reuses
     the built NLP and solver, and gives what a freshly built NLP gives from the same start."""
     p = load_problem(REF)
     STRUCTURES.clear()

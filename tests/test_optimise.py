@@ -104,6 +104,21 @@ def test_limits_hold_at_takeoff(problem, result):
     assert abs(w) <= lim.omega_max * (1 + 1e-3)
 
 
+def test_the_optimum_starts_with_the_take_offs_pole_energy(problem, result):
+    """The wrist torque at t = 0 is part of the take-off (``Problem.takeoff_wrist_torque``: the
+    hand-tuned profile's -11 N m): with the take-off chord it fixes the pole's bend, so the
+    optimum starts with the strain energy of the hand-tuned vault's take-off. Before, M1(0)
+    was free and the optimum chose 406 N m: 383 J in the planted pole against 362 J, energy
+    no run-up paid for, worth 3.6 cm of its 6.609 m (6.573 m without it)."""
+    hand = wf.simulate_problem(problem)
+    assert problem.takeoff_wrist_torque == -11.0
+    c = result.sim.columns
+    assert c["M1_Nm"][0] == pytest.approx(-11.0, abs=1e-9)
+    assert c["E_pole_J"][0] == pytest.approx(hand.columns["E_pole_J"][0], abs=1e-6)
+    # the robust NLP's shared profile starts there too (its scenarios scale it from there)
+    assert result.profile.M[0, 0] == pytest.approx(-11.0, abs=1e-9)
+
+
 def test_no_free_energy(result):
     """The optimum does not create energy: with the work it adds, the balance closes."""
     s = result.sim.summary
@@ -182,7 +197,10 @@ def test_free_pole_keeps_the_takeoff_chord_ratio():
                              "stiffness_bounds": [2000.0, 3000.0], "length_bounds": [4.3, 5.0]})
     r = optimise(p)
     assert r.converged and r.stats["verified"], r.message
-    assert 2000.0 <= r.pole.stiffness <= 3000.0 and 4.3 <= r.pole.length <= 5.0
+    # (within Ipopt's bound_relax_factor, 1e-8: the length may sit on its lower bound)
+    tol = 1e-7
+    assert 2000.0 * (1 - tol) <= r.pole.stiffness <= 3000.0 * (1 + tol)
+    assert 4.3 * (1 - tol) <= r.pole.length <= 5.0 * (1 + tol)
     c = r.sim.columns
     assert c["chord_ratio"][0] == pytest.approx(p.takeoff_chord_ratio, abs=1e-9)
     t = p.takeoff

@@ -190,7 +190,9 @@ def test_no_valid_vault_with_this_pole_says_which_pole_works(stiff):
     s = sol["pole_suggestion"]
     assert s["found"] and s["verified"] and s["outcome"] == "valid", s["text"]
     (b0, b1), (l0, l1) = s["stiffness_bounds_Nm2"], s["length_bounds_m"]
-    assert b0 <= s["stiffness_Nm2"] <= b1 and l0 <= s["length_m"] <= l1
+    tol = 1e-7                       # Ipopt's bound_relax_factor (1e-8): on a bound is in
+    assert b0 * (1 - tol) <= s["stiffness_Nm2"] <= b1 * (1 + tol)
+    assert l0 * (1 - tol) <= s["length_m"] <= l1 * (1 + tol)
     assert s["stiffness_Nm2"] < 0.97 * s["given_stiffness_Nm2"]       # a softer pole works
     line = next(x for x in r.stdout.splitlines() if x.startswith("pole choice"))
     m = re.search(r"a pole of B ≈ (\d+) N m² \([+-]\d+ %\), L ≈ (\d\.\d\d) m \([+-]\d+ cm\) "

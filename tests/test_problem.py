@@ -364,6 +364,24 @@ def test_straight_pole_at_takeoff_refused():
     assert problem_from_dict(mutate(base(), "pole.length", CHORD / 0.985)).pole.length > CHORD
 
 
+def test_the_wrist_torque_at_take_off_is_part_of_the_take_off():
+    """``[takeoff] wrist_torque`` (N m): the M1 every optimum starts with (with the chord it
+    fixes the pole's bend and strain energy at take-off). Default: the [torques] profile's M1
+    at t = 0, else 0; given with a profile that starts elsewhere: an error naming the key."""
+    assert load_problem(SHIPPED).takeoff_wrist_torque == -11.0          # the hand-tuned M1(0)
+    d = base()
+    assert problem_from_dict(d).takeoff_wrist_torque == 0.0
+    del d["torques"]
+    assert problem_from_dict(d).takeoff_wrist_torque == 0.0
+    p = problem_from_dict(mutate(d, "takeoff.wrist_torque", 25.0))
+    assert p.takeoff_wrist_torque == 25.0
+    assert problem_from_dict(p.to_dict()) == p                          # written and read back
+    d = mutate(base(), "takeoff.wrist_torque", 25.0)
+    assert_msg(error_of(d), "takeoff.wrist_torque", "25.0 N m, but [torques] starts at M1 = 0.0 "
+               "N m: both are the wrist torque at take-off")
+    assert problem_from_dict(mutate(base(), "takeoff.wrist_torque", 0.0)).takeoff_wrist_torque == 0
+
+
 @pytest.mark.parametrize("y, part", [
     (1.2, "the distal end of segment 'body' (athlete.segments[1]) is at y = -0.136 m"),
     (0.5, "the distal end of segment 'body' (athlete.segments[1]) is at y = -0.836 m"),

@@ -328,6 +328,12 @@ def _lowered(src, dst, value=2525.0, by=0.05):
     return {(r["pole.stiffness"], r["technique"]): r for r in rows}
 
 
+def _higher_neighbour(rows) -> float:
+    """The stiffness of the higher re-optimised neighbour of the 2525 point (the second pass
+    starts from it first)."""
+    return max((2400.0, 2650.0), key=lambda b: rows[(b, "reoptimised")]["peak_height_m"])
+
+
 def test_dips_are_found_by_the_mean_of_the_two_neighbours_along_an_axis():
     """dips(): a valid point more than DIP_M (1 cm) below the mean of its two valid neighbours
     along an axis, with the higher neighbour that is not its start nor tried; no test along an
@@ -375,16 +381,19 @@ def test_second_pass_solves_a_dip_again_from_its_higher_neighbour(swept, tmp_pat
     out = tmp_path / "dip"
     before = _lowered(src, out)
     low = before[(2525.0, "reoptimised")]
+    higher = _higher_neighbour(before)
     assert sw.dips(sw.Grid(sw.as_axes({"pole.stiffness": [2400.0, 2525.0, 2650.0]})),
                    {("reoptimised", (i,)): before[(v, "reoptimised")]
-                    for i, v in enumerate((2400.0, 2525.0, 2650.0))}) == {(1,): (2,)}
+                    for i, v in enumerate((2400.0, 2525.0, 2650.0))}) == {
+        (1,): ((0,) if higher == 2400.0 else (2,))}
     r2 = cli("sweep", REF, "--vary", "pole.stiffness=2400:2650:3", "--workers", 1, "--out", out)
     assert r2.returncode == 0, r2.stderr
-    assert "second pass: " in r2.stderr and "from pole.stiffness=2650" in r2.stderr, r2.stderr
+    assert "second pass: " in r2.stderr and f"from pole.stiffness={higher:g}" in r2.stderr, (
+        r2.stderr)
     after = {(r["pole.stiffness"], r["technique"]): r
              for r in read_rows(out / "sweep.csv", ["pole.stiffness"])}
     mid = after[(2525.0, "reoptimised")]
-    assert mid["start"] == "pole.stiffness=2650" + sw.SECOND_PASS
+    assert mid["start"] == f"pole.stiffness={higher:g}" + sw.SECOND_PASS
     assert sw.feasible(mid) and mid["peak_height_m"] > low["peak_height_m"] + 0.04
     assert mid["wall_s"] > low["wall_s"] and mid["attempts"] == low["attempts"] + 1
     sol = json.loads((out / mid["result_dir"] / "solution.json").read_text())
@@ -412,8 +421,10 @@ def test_second_pass_keeps_the_optimum_when_no_higher_vault_is_found(swept, tmp_
 
     monkeypatch.setattr(sw, "solve_point", failing)
     t = rep.sweep(REF, {"pole.stiffness": "2400:2650:3"}, workers=0, out=out)
-    assert calls == [["pole.stiffness=2650" + sw.SECOND_PASS],
-                     ["pole.stiffness=2400" + sw.SECOND_PASS]], calls
+    higher = _higher_neighbour(before)
+    lower = 2400.0 if higher == 2650.0 else 2650.0
+    assert calls == [[f"pole.stiffness={higher:g}" + sw.SECOND_PASS],
+                     [f"pole.stiffness={lower:g}" + sw.SECOND_PASS]], calls
     mid = [r for r in t.of("reoptimised") if r["pole.stiffness"] == 2525.0][0]
     low = before[(2525.0, "reoptimised")]
     assert mid["peak_height_m"] == low["peak_height_m"] and mid["start"] == low["start"]

@@ -40,18 +40,20 @@ def problem_file(tmp_path, name, **optimisation):
 
 
 def test_a_finer_mesh_before_an_infeasible_verdict():
-    """A target height that 4 intervals cannot reach (6.577 m at most) but 8 can (6.607 m): the
-    first solve and the feasibility phase fail on 4 intervals; the verdict solves the elastic
-    problem again on 8, warm started, meets every limit there and solves the problem."""
-    p = reference(optimisation={"mesh_intervals": 4, "objective": "min_work",
-                                "target_height": 6.59, "verdict_max_mesh": 8})
+    """A target height that 3 intervals cannot reach (6.549 m at most) but 6 can (6.569 m;
+    measured 2026-12-24 with the wrist torque at take-off fixed, max_height without
+    refinement): the first solve and the feasibility phase fail on 3 intervals; the verdict
+    solves the elastic problem again on 6, warm started, meets every limit there and solves the
+    problem."""
+    p = reference(optimisation={"mesh_intervals": 3, "objective": "min_work",
+                                "target_height": 6.56, "verdict_max_mesh": 6})
     r = optimise(p)
     v = r.stats["verdict"]
-    assert v["meshes"] == [4, 8], v
+    assert v["meshes"] == [3, 6], v
     assert v["least_violation"][0] > 1e-3 and v["least_violation"][1] < 1e-5
     assert r.converged and r.stats["solved"] == "recovered", r.message
-    assert r.stats["mesh_intervals"] >= 8
-    assert r.sim.outcome == "valid" and r.resimulated_peak_height_m >= 6.59 - 0.005
+    assert r.stats["mesh_intervals"] >= 6
+    assert r.sim.outcome == "valid" and r.resimulated_peak_height_m >= 6.56 - 0.005
 
 
 def test_least_work_diagnosis_gives_the_threshold():
@@ -185,9 +187,11 @@ def _suite_case(name):
     return R.run_one(name, changes, base, print)
 
 
-@pytest.mark.parametrize("name", ["heavy_slow_flat", "light"])
+@pytest.mark.parametrize("name", ["heavy_slow_flat", "mass_arms-15"])
 def test_robustness_subset_solves(name):
-    """A fast subset of bench/robustness.py: these converge, verify and are valid."""
+    """A fast subset of bench/robustness.py: these converge, verify and are valid. (The light
+    athlete, "light", was here until the wrist torque at take-off became part of the take-off:
+    without the free pole energy it needs 21.7 % work against the 20 % limit.)"""
     r = _suite_case(name)
     assert r["verdict"] == "solved" and r["verified"] and r["outcome"] == "valid", r["message"]
 

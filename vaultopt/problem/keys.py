@@ -47,6 +47,7 @@ KEY_LABELS = {
     "takeoff.dphi": ("dphi", "rad/s", "take-off"),
     "takeoff.dtheta": ("dtheta", "rad/s", "take-off"),
     "takeoff.energy_loss": ("plant loss", "", "take-off"),
+    "takeoff.wrist_torque": ("M1(0)", "N m", "take-off"),
 }
 _TABLES = {"simulation": SIMULATION, "limits": LIMITS, "optimisation": OPTIMISATION}
 _SEGMENT_UNITS = {"mass": "kg", "inertia": "kg m²", "length": "m", "com": "m"}

@@ -451,6 +451,7 @@ def _build(d, file: str, source_text: str | None) -> Problem:
     base_dir = os.path.dirname(file) if not file.startswith("<") else ""
     torques, torques_file = (None, None) if td is None else _parse_torques(td, athlete.n_joints,
                                                                            base_dir)
+    _check_wrist_torque(takeoff, torques)
     limits = parse_limits(_section(top, "limits", False), athlete.n_joints)
     optimisation = _parse_optimisation(_section(top, "optimisation", False), limits, chord)
     _check_spring_free(pole, optimisation)
@@ -458,6 +459,21 @@ def _build(d, file: str, source_text: str | None) -> Problem:
                    takeoff=takeoff, torques=torques, simulation=simulation, limits=limits,
                    optimisation=optimisation, path=file, source_text=source_text,
                    torques_file=torques_file, pole_catalogue=pole_catalogue)
+
+
+def _check_wrist_torque(takeoff: Takeoff, torques: TorqueProfile | None):
+    """``[takeoff] wrist_torque`` and the [torques] profile's M1 at t = 0 are the same state:
+    they must agree, or the simulated vault and the optimum would start from different
+    take-offs (a different bend and strain energy of the pole)."""
+    given = takeoff.wrist_torque
+    if given is None or torques is None:
+        return
+    m0 = float(torques.value(0.0)[0])
+    if abs(given - m0) > 1e-9 * max(1.0, abs(m0)):
+        raise Bad("takeoff.wrist_torque",
+                  f"{given!r} N m, but [torques] starts at M1 = {m0!r} N m: both are the wrist "
+                  f"torque at take-off, which with the chord sets the pole's bend and energy; "
+                  f"give one, or make them equal")
 
 
 def problem_from_dict(d: Mapping, path: str | os.PathLike = "<dict>", *,

@@ -121,6 +121,8 @@ LIMITS = (
 TAKEOFF = (
     S("energy_loss", 0.0, "", words="fraction of the athlete's kinetic energy at take-off lost "
                                     "at the plant", rng=dict(ge=0, lt=1)),
+    S("wrist_torque", None, "N m", words="wrist torque M1 at take-off (with the chord it sets "
+                                         "the pole's bend and strain energy at take-off)"),
 )
 
 #: [optimisation]; bounds are required only for parameters listed in ``free``

@@ -59,7 +59,9 @@ class Takeoff:
     previous one, a float for 2 segments, a tuple (one per inter-segment joint) for more;
     vx, vy (m/s), dphi, dtheta (rad/s): their rates (dtheta shaped like theta), before the plant;
     energy_loss (-): the fraction of the kinetic energy lost at the plant
-    (:func:`vaultopt.model.takeoff.plant`; 0, the thesis, by default).
+    (:func:`vaultopt.model.takeoff.plant`; 0, the thesis, by default); wrist_torque (N m): the
+    wrist torque M1 at take-off, part of the take-off state because with the chord it fixes the
+    pole's bend and strain energy (None: :attr:`Problem.takeoff_wrist_torque` decides).
     """
 
     x: float
@@ -71,6 +73,7 @@ class Takeoff:
     dphi: float
     dtheta: float | tuple[float, ...]
     energy_loss: float = TAKEOFF_DEFAULTS["energy_loss"]
+    wrist_torque: float | None = TAKEOFF_DEFAULTS["wrist_torque"]
 
     @property
     def thetas(self) -> tuple[float, ...]:
@@ -269,6 +272,19 @@ class Problem:
     def takeoff_state_before_plant(self) -> np.ndarray:
         """The take-off state (q, qd) as the problem file gives it, before the plant."""
         return np.concatenate([self.takeoff.q, self.takeoff.qd])
+
+    @property
+    def takeoff_wrist_torque(self) -> float:
+        """The wrist torque M1 (N m) at take-off, which every optimum starts with: ``[takeoff]
+        wrist_torque``, else the [torques] profile's M1 at t = 0, else 0. With the take-off
+        chord it fixes the pole's bend, so the pole's strain energy at take-off is part of the
+        given take-off, not a choice of the optimiser (docs/optimisation.md, "The pole's energy
+        at take-off")."""
+        if self.takeoff.wrist_torque is not None:
+            return float(self.takeoff.wrist_torque)
+        if self.torques is not None:
+            return float(self.torques.value(0.0)[0])
+        return 0.0
 
     @property
     def takeoff_hands(self) -> tuple[float, float]:

@@ -312,9 +312,10 @@ def setup_change(a: Run, b: Run) -> dict:
     "3.7 % stiffer", and both poles), ``speed`` (both take-off speeds and angles) and ``x``
     (the take-off x difference, m) when they differ, and ``pole_energy`` (the strain energy in
     the planted pole at take-off, J, and the wrist torque M1 there, N m, of both) when it differs
-    by 1 J or more: the take-off state fixes the chord, the wrist torque at t = 0 the bend, so an
-    optimum can start with energy the run-up did not pay for (``limits.takeoff_pole_energy_max``
-    bounds it). Empty when they are the same."""
+    by 1 J or more: the take-off state fixes the chord and the wrist torque at t = 0
+    (``Problem.takeoff_wrist_torque``), so the energy differs with the pole (a free or another
+    pole, a spring: ``limits.takeoff_pole_energy_max`` bounds it) or another take-off's wrist
+    torque. Empty when they are the same."""
     out = {}
     pa, pb = a.pole_properties, b.pole_properties
     if pa is not None and pb is not None:
@@ -377,12 +378,15 @@ def setup_differences(a: Run, b: Run) -> list[str]:
 def pole_energy_words(e: dict) -> tuple[str, str]:
     """A different strain energy at take-off (``setup_change``'s ``pole_energy``) in words:
     ("21 J more", "383 J against 362 J at take-off: the wrists' torque at take-off, 406 against
-    -11 N m, bends the planted pole before the vault starts")."""
+    -11 N m, bends the planted pole further"), or, at the same wrist torque, "...: the same
+    wrist torque at take-off bends another pole"."""
     dE = e["a"] - e["b"]
+    why = (f"the wrists' torque at take-off, {e['M1_a']:.0f} against {e['M1_b']:.0f} N m, bends "
+           f"the planted pole {'further' if dE > 0 else 'less'}"
+           if abs(e["M1_a"] - e["M1_b"]) >= 1.0 else
+           "the same wrist torque at take-off bends another pole")
     return (f"{abs(dE):.0f} J {'more' if dE > 0 else 'less'}",
-            f"{e['a']:.0f} J against {e['b']:.0f} J at take-off: the wrists' torque at take-off, "
-            f"{e['M1_a']:.0f} against {e['M1_b']:.0f} N m, bends the planted pole before the "
-            "vault starts")
+            f"{e['a']:.0f} J against {e['b']:.0f} J at take-off: {why}")
 
 
 def differences(a: Run, b: Run) -> list[str]:

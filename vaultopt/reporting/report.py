@@ -437,7 +437,11 @@ def _limits_items(run: Run) -> list[str]:
                      f"{num(pe['E_pole_J'], '.0f')} J, {num(pe['share'] * 100, '.0f')} % of the "
                      f"take-off energy ({num(pe['E_takeoff_J'], '.0f')} J above the ground). "
                      "A real pole is straight when planted: this energy would first have to "
-                     "come out of the run-up.")
+                     "come out of the run-up."
+                     + (f" The wrists' torque at take-off, {num(pe['M1_Nm'], '.0f')} N m, "
+                        "is part of the take-off: every optimum starts with it, so it cannot "
+                        "start with more energy in the pole." if pe.get("M1_Nm") is not None
+                        else ""))
     items += _problem_limits(lim, p, optimised=run.kind == "optimise")
     items.append(f"A valid vault releases with the body moving towards the mat and peaks over the "
                  f"bar zone, {abs(lim.bar_x_max):.2f} to {abs(lim.bar_x_min):.2f} m beyond the "
@@ -448,7 +452,7 @@ def _limits_items(run: Run) -> list[str]:
 def pole_energy_at_takeoff(run: Run) -> dict | None:
     """The pole's strain energy at t = 0 (J), the take-off energy above ground (J: E_total at
     t = 0 minus total mass × g × 0.20 m, the energy the work limit is measured against), its
-    share and the chord ratio at t = 0; None without those columns. From the trajectory, so
+    share, the chord ratio and the wrist torque (N m) at t = 0; None without those columns. From the trajectory, so
     that a summary's ``energy_takeoff_J`` (from the box in older results, above ground in newer
     ones) does not matter."""
     if not (run.has("E_pole_J") and run.has("E_total_J")):
@@ -458,8 +462,9 @@ def pole_energy_at_takeoff(run: Run) -> dict | None:
     cr = float(run.col("chord_ratio")[0]) if run.has("chord_ratio") else None
     if not (math.isfinite(E_pole) and math.isfinite(E0)):   # no pole solution at take-off
         return None
+    M1 = float(run.col("M1_Nm")[0]) if run.has("M1_Nm") else None
     return dict(E_pole_J=E_pole, E_takeoff_J=E0, share=E_pole / E0 if E0 > 0 else None,
-                chord_ratio=cr)
+                chord_ratio=cr, M1_Nm=M1)
 
 
 def _problem_limits(lim, p, optimised: bool = True) -> list[str]:

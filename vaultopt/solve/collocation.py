@@ -16,6 +16,7 @@ Decision vector ``self.w`` (in this order, each block scaled to order one):
     speed m/s, angle rad: before the plant, Spec.energy_loss); X_mesh (N+1, nx); X_col (N, d, nx); Z_mesh (N+1, 3); Z_col (N, d, 3);
     W_mesh (N+1, 4); W_col (N, d, 4) (F, D of the top amplitude, K, D(k); pole.elliptic_values);
     U (N+1, nu) torques at the mesh points, piecewise linear in between (the exported profile);
+    U[0, 0], the wrist torque at take-off, fixed to Spec.takeoff_torque when that is given;
     P+ and P- (N, d, nu): positive and negative parts of the joint powers (for positive work);
     in elastic mode (Spec.elastic) one slack per limit block, after the variables it relaxes.
 
@@ -143,6 +144,11 @@ class Spec:
     #: which are then tied only by sum(H) = T here and to the shared torque knots by the caller;
     #: None: H = T * mesh fractions (the plain NLP)
     interval_bounds: tuple | None = None
+    #: the wrist torque M1 (N m) at t = 0, part of the take-off state (with the chord it fixes
+    #: the pole's bend and strain energy: Problem.takeoff_wrist_torque); its value is a
+    #: parameter, whether it is fixed structure. None: free (the robust scenarios, whose
+    #: shared profile fixes it instead, solve/robust.py)
+    takeoff_torque: float | None = None
 
 
 # ---------------------------------------------------------------------- the NLP's parameters
@@ -172,6 +178,7 @@ def parameter_values(spec: Spec) -> dict:
     th = [lim.theta_range(j) for j in range(nu - 1)]
     return dict(
         B=spec.stiffness, L=spec.length, inv_axial=spec.inv_axial, x0=x0,
+        M1_takeoff=_num(spec.takeoff_torque),
         speed0=speed0, angle0=angle0, arms_com=m.segments[0].com,
         stiffness_bounds=_num(o.stiffness_bounds, (0.0, 0.0)),
         length_bounds=_num(o.length_bounds, (0.0, 0.0)),
@@ -203,7 +210,8 @@ def mesh_fractions(spec: Spec) -> np.ndarray:
 #: fields of the spec, its Limits and its Optimisation that reach the NLP only through
 #: ``parameter_values`` (or not at all: the solver settings): not part of its structure
 PARAMETER_FIELDS = {
-    "spec": {"stiffness", "length", "inv_axial", "x0", "release_chord_ratio", "mesh"},
+    "spec": {"stiffness", "length", "inv_axial", "x0", "release_chord_ratio", "mesh",
+             "takeoff_torque"},
     # named one by one: a Limits field added later is structure until it is made a parameter
     "limits": {"M_max", "dM_max", "M_omega0", "omega_max", "theta_min", "theta_max",
                "beta_min", "beta_max", "pole_moment_max", "pole_force_max", "Rn_min",
@@ -242,7 +250,8 @@ def structure_key(spec: Spec) -> str:
     parts = [f"mesh={o.mesh_intervals if spec.mesh is None else len(spec.mesh)}",
              f"axial={bool(spec.inv_axial)}",
              # a given bar x is a parameter, a free one (bar_clearance) a variable
-             f"bar_x_given={o.bar_x is not None}"]
+             f"bar_x_given={o.bar_x is not None}",
+             f"takeoff_torque_fixed={spec.takeoff_torque is not None}"]
     for f in fields(spec):
         if f.name in PARAMETER_FIELDS["spec"]:
             continue
@@ -566,7 +575,11 @@ class Transcription:
         v["Zc"] = self._var("Z_col", (N * d, 3), zlb, zub, 1.0)
         v["Wm"] = self._var("W_mesh", (N + 1, 4), -inf, inf, 1.0)
         v["Wc"] = self._var("W_col", (N * d, 4), -inf, inf, 1.0)
-        v["U"] = self._var("U", (N + 1, nu), -P["M_max"], P["M_max"], P["M_max"])
+        lbu, ubu = _broadcast(-P["M_max"], (N + 1, nu)), _broadcast(P["M_max"], (N + 1, nu))
+        if self.spec.takeoff_torque is not None:   # the take-off's wrist torque (U[0, 0])
+            lbu = ca.vertcat(P["M1_takeoff"], lbu[1:])
+            ubu = ca.vertcat(P["M1_takeoff"], ubu[1:])
+        v["U"] = self._var("U", (N + 1, nu), lbu, ubu, P["M_max"])
         v["Pp"] = self._var("P_pos", (N * d, nu), 0.0, inf, 1000.0)
         v["Pn"] = self._var("P_neg", (N * d, nu), 0.0, inf, 1000.0)
         # an inextensible pole (1/EA = 0, structure) keeps the axial terms out of the NLP:

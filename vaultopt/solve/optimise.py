@@ -146,7 +146,8 @@ def _spec(problem: Problem, mesh=None, elastic=False, least_work=False) -> Spec:
                 opt=problem.optimisation,
                 release_chord_ratio=problem.simulation.release_chord_ratio, mesh=mesh,
                 elastic=elastic, least_work=least_work,
-                energy_loss=problem.takeoff.energy_loss, spring=problem.pole.spring)
+                energy_loss=problem.takeoff.energy_loss, spring=problem.pole.spring,
+                takeoff_torque=problem.takeoff_wrist_torque)
 
 
 #: an elastic solution whose largest slack (scaled units) is below this meets every limit

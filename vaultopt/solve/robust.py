@@ -287,6 +287,9 @@ class RobustNLP(Transcription):
         self.w = W
         lb_sh = np.concatenate([[0.5], -np.ones(n_knots * nu), [-np.inf] if worst else []])
         ub_sh = np.concatenate([[2.0], np.ones(n_knots * nu), [np.inf] if worst else []])
+        # the shared profile starts at the take-off's wrist torque (collocation.Spec.
+        # takeoff_torque); each scenario performs it scaled or shifted from there
+        lb_sh[1] = ub_sh[1] = problem.takeoff_wrist_torque / self.Mmax[0]
         self.lbw = np.concatenate([lb_sh] + [tr.lbw for tr in self.trs])
         self.ubw = np.concatenate([ub_sh] + [tr.ubw for tr in self.trs])
 
