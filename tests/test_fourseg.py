@@ -308,7 +308,7 @@ def test_violation_words_say_between_the_points_once_and_without_exponents():
 def test_bar_clearance_objective_raises_the_bar_every_point_clears():
     """Optimised for bar_clearance, the re-simulated vault carries every body point over a bar
     (checked by the independent sampling of model.flight.bar_clearance, not by the NLP) far
-    higher than the highest-CoM optimum does (4.56 m frozen, results/reijne2016); at the optimum
+    higher than the highest-CoM optimum does (none in the bar zone, results/reijne2016); at the optimum
     more than one point is close to the bar (the crossing constraints balance)."""
     from vaultopt import optimise
     d = load_problem(ROOT / "problems" / "reijne2016.toml").to_dict()

@@ -380,6 +380,9 @@ def test_the_wrist_torque_at_take_off_is_part_of_the_take_off():
     assert_msg(error_of(d), "takeoff.wrist_torque", "25.0 N m, but [torques] starts at M1 = 0.0 "
                "N m: both are the wrist torque at take-off")
     assert problem_from_dict(mutate(base(), "takeoff.wrist_torque", 0.0)).takeoff_wrist_torque == 0
+    d = mutate(base(), "torques", DELETE)
+    assert_msg(error_of(mutate(d, "takeoff.wrist_torque", 900.0)), "takeoff.wrist_torque",
+               "900.0 N m, is beyond the wrist's torque bound limits.M1_max")
 
 
 @pytest.mark.parametrize("y, part", [

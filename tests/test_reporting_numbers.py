@@ -7,6 +7,7 @@ from __future__ import annotations
 import csv
 import io
 import json
+import math
 import re
 from dataclasses import replace
 from pathlib import Path
@@ -355,23 +356,34 @@ def test_what_the_model_leaves_out_matches_the_run():
     assert "The plant takes 10 %" in items[0] and "No energy is lost" not in items[0]
 
 
-def test_the_headline_height_says_it_is_not_the_bar(alt):
-    """Under the headline height (the CoM's peak, 6.61 m for the reference optimum) the report
-    says which bar the whole body clears with the posture frozen (4.56 m): a new user read the
-    6.61 m and its decathlon points as the bar cleared, the "Over the bar" section being far
-    below it."""
-    run = rn.load_run(ROOT / "results" / "reijne2016")
+@pytest.mark.parametrize("name", ["reijne2016", "reijne2016-robust-half"])
+def test_the_headline_height_says_it_is_not_the_bar(alt, name):
+    """Under the headline height (the CoM's peak) the report says which bar the whole body
+    clears with the posture frozen: a new user read the 6.61 m and its decathlon points as the
+    bar cleared, the "Over the bar" section being far below it. The reference optimum's frozen
+    posture clears no bar in the bar zone (its feet and hips never cross the bar's plane after
+    release); the robust one's clears one."""
+    run = rn.load_run(ROOT / "results" / name)
     bar = run.summary["bar_clearance"]["bar_height_m"]
     html = rp.report_html(run, [alt], None, phase_events(run), _cheap_figs([run, alt]))
     head = html.split("<div class='headline'>", 1)[1].split("Decathlon points", 1)[0]
-    assert f"the whole body clears {bar:.2f} m (Over the bar)" in head
-    assert run.peak_height_m - bar > 1.0            # the two are metres apart
-    # the decathlon points are of the CoM height (the thesis's measure: 1437, above the points
-    # of the world record), and the box says so, with the points of the bar cleared beside them
     points = html.split("Decathlon points", 1)[1].split("Verdict", 1)[0]
+    # the decathlon points are of the CoM height (the thesis's measure, above the points of
+    # the world record), and the box says so
     assert "the centre of mass's height (the thesis's measure), not a bar cleared" in points
-    assert f"for the bar every body point clears ({bar:.2f} m): 779 points" in points
-    assert ">1437<" in points
+    com_points = int(0.2797 * (run.peak_height_m * 100 - 100) ** 1.35)   # IAAF, independent
+    assert f">{com_points}<" in points
+    if name == "reijne2016":
+        assert bar is None or not math.isfinite(bar)
+        assert "the whole body clears no bar in the bar zone (Over the bar)" in head
+        assert "for the bar every body point clears" not in points
+        return
+    assert math.isfinite(bar)
+    cm = math.floor(bar * 100)                      # a bar is set in whole centimetres
+    assert f"the whole body clears {cm / 100:.2f} m (Over the bar)" in head
+    assert run.peak_height_m - bar > 0.5            # the two are far apart
+    bar_points = int(0.2797 * (cm - 100) ** 1.35)   # 5.54 m: 1080 (1082 for 5.5443 m)
+    assert f"for the bar every body point clears ({cm / 100:.2f} m): {bar_points} points" in points
 
 
 def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
@@ -396,12 +408,12 @@ def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
     assert "Free design choices" not in html                 # a simulation chooses nothing
     # the side-by-side vault figure says it too (its title read "hand-tuned: 6.47 m")
     titles = [ax.get_title() for ax in fg.vault_diagrams([opt, hand]).axes[:2]]
-    assert titles[0].splitlines()[0] == "optimal: 6.61 m", titles    # verified: nothing added
+    assert titles[0].splitlines()[0] == "optimal: 6.57 m", titles    # verified: nothing added
     assert titles[1].splitlines()[0] == "hand-tuned: 6.47 m (breaks limits)", titles
     html = rp.report_html(opt, [hand], None, phase_events(opt), _cheap_figs([opt, hand]))
     assert "hand-tuned is a valid vault but breaks 4 limits of the problem" in html
-    # the release times in ms, as the difference ("3 ms later (0.92 s against 0.92 s)")
-    assert "3 ms later</b> (921 ms after take-off against 918 ms)" in html
+    # the release times in ms, as the difference (it read "3 ms later (0.92 s against 0.92 s)")
+    assert "13 ms later</b> (932 ms after take-off against 918 ms)" in html
     # the broken limits as a coach reads them: degrees per second and ms (summary.json keeps SI)
     assert ("wrist torque rate -5347 N m/s below the limit -5000 N m/s at 176 ms"
             in hand.breaks_limits)
@@ -413,20 +425,27 @@ def test_a_valid_hand_tuned_vault_that_breaks_limits_says_so(problem):
     assert "rad/s" not in html and "rad " not in html
 
 
-def test_a_different_pole_energy_at_take_off_is_said():
-    """The same take-off state, but the optimum's wrist torque at t = 0 (406 N m against -11 N m)
-    bends the planted pole further: it starts with 21 J more strain energy than the hand-tuned
-    vault, energy no run-up paid for. The comparison and the report say so (they did not)."""
+def test_the_optimum_and_the_hand_tuned_vault_start_with_the_same_pole_energy():
+    """The same take-off state and, since the wrist torque at take-off is part of it, the same
+    bend: the shipped optimum starts with the hand-tuned vault's strain energy (it started with
+    21 J more, 383 against 362 J, when M1(0) was free), and nothing is said about it. Another
+    pole at the same take-off does store another energy, and the comparison says so."""
     opt = rn.load_run(ROOT / "results" / "reijne2016", label="optimal")
     hand = rn.load_run(ROOT / "results" / "reijne2016-handtuned", label="hand-tuned")
-    dE = float(opt.col("E_pole_J")[0] - hand.col("E_pole_J")[0])
-    assert 20.0 < dE < 22.0                                       # from the trajectories
-    assert any(w.startswith("optimal starts with 21 J more strain energy in the planted pole "
-                            "(383 J against 362 J at take-off: the wrists' torque at take-off, "
-                            "406 against -11 N m,") for w in cmp.differences(opt, hand))
-    assert any("21 J more energy in the bent pole" in w
-               for w in rp.coach_changes(opt, hand, phase_intervals(opt)))
-    assert not any("strain energy in the planted pole" in w for w in cmp.differences(opt, opt))
+    assert float(opt.col("M1_Nm")[0]) == pytest.approx(float(hand.col("M1_Nm")[0]), abs=1e-6)
+    assert float(opt.col("E_pole_J")[0]) == pytest.approx(float(hand.col("E_pole_J")[0]),
+                                                          abs=1e-3)
+    assert not any("strain energy in the planted pole" in w for w in cmp.differences(opt, hand))
+    assert not any("energy in the bent pole" in w
+                   for w in rp.coach_changes(opt, hand, phase_intervals(opt)))
+    e = dict(a=472.4, b=362.1, M1_a=-11.0, M1_b=-11.0)     # a stiffer pole, the same M1(0)
+    assert cmp.pole_energy_words(e) == (
+        "110 J more", "472 J against 362 J at take-off: the same wrist torque at take-off bends "
+        "another pole")
+    e = dict(a=383.0, b=362.0, M1_a=406.0, M1_b=-11.0)
+    assert cmp.pole_energy_words(e)[1] == ("383 J against 362 J at take-off: the wrists' torque "
+                                           "at take-off, 406 against -11 N m, bends the planted "
+                                           "pole further")
 
 
 def test_the_simulate_command_says_which_limits_a_valid_vault_breaks(problem):

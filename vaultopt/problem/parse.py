@@ -453,6 +453,7 @@ def _build(d, file: str, source_text: str | None) -> Problem:
                                                                            base_dir)
     _check_wrist_torque(takeoff, torques)
     limits = parse_limits(_section(top, "limits", False), athlete.n_joints)
+    _check_wrist_torque_bound(takeoff, torques, limits)
     optimisation = _parse_optimisation(_section(top, "optimisation", False), limits, chord)
     _check_spring_free(pole, optimisation)
     return Problem(name=name, description=description, athlete=athlete, pole=pole,
@@ -474,6 +475,18 @@ def _check_wrist_torque(takeoff: Takeoff, torques: TorqueProfile | None):
                   f"{given!r} N m, but [torques] starts at M1 = {m0!r} N m: both are the wrist "
                   f"torque at take-off, which with the chord sets the pole's bend and energy; "
                   f"give one, or make them equal")
+
+
+def _check_wrist_torque_bound(takeoff: Takeoff, torques: TorqueProfile | None, limits: Limits):
+    """The wrist torque at take-off that every optimum starts with within the wrist's torque
+    bound ``limits.M1_max``: an optimum cannot start beyond it."""
+    m0 = (takeoff.wrist_torque if takeoff.wrist_torque is not None
+          else float(torques.value(0.0)[0]) if torques is not None else 0.0)
+    if abs(m0) > limits.M1_max:
+        key = "takeoff.wrist_torque" if takeoff.wrist_torque is not None else "torques.M1"
+        raise Bad(key, f"the wrist torque at take-off, {m0!r} N m, is beyond the wrist's torque "
+                       f"bound limits.M1_max = {limits.M1_max!r} N m: every optimum starts with "
+                       f"it (docs/problem-format.md, [takeoff] wrist_torque)")
 
 
 def problem_from_dict(d: Mapping, path: str | os.PathLike = "<dict>", *,

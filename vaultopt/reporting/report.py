@@ -439,8 +439,8 @@ def _limits_items(run: Run) -> list[str]:
                      "A real pole is straight when planted: this energy would first have to "
                      "come out of the run-up."
                      + (f" The wrists' torque at take-off, {num(pe['M1_Nm'], '.0f')} N m, "
-                        "is part of the take-off: every optimum starts with it, so it cannot "
-                        "start with more energy in the pole." if pe.get("M1_Nm") is not None
+                        "is part of the take-off: every optimum starts with it, so on this pole "
+                        "it starts with this energy too." if pe.get("M1_Nm") is not None
                         else ""))
     items += _problem_limits(lim, p, optimised=run.kind == "optimise")
     items.append(f"A valid vault releases with the body moving towards the mat and peaks over the "
@@ -586,6 +586,12 @@ def _frozen_bar(run: Run) -> dict | None:
     return run.summary.get("bar_clearance") if isinstance(run.summary, dict) else None
 
 
+def _bar_set(h: float) -> float:
+    """The highest bar (m) set in whole centimetres, as a bar is, at or below a clearance
+    height ``h`` (m): 5.5443 -> 5.54. Its decathlon points are the IAAF table's for that bar."""
+    return math.floor(h * 100.0 + 1e-9) / 100.0
+
+
 def _bar_words(run: Run) -> str:
     """Under the headline height: the bar the whole body clears with the posture frozen
     (the CoM's peak is metres above it; "Over the bar" has the table), or ""."""
@@ -595,7 +601,7 @@ def _bar_words(run: Run) -> str:
     h = bc.get("bar_height_m")
     if h is not None and math.isfinite(h):
         return (f"; not the bar: with the posture frozen after release the whole body clears "
-                f"{h:.2f} m (Over the bar)")
+                f"{_bar_set(h):.2f} m (Over the bar)")
     return ("; not the bar: with the posture frozen after release the whole body clears no "
             "bar in the bar zone (Over the bar)")
 
@@ -606,7 +612,8 @@ def _bar_points(run: Run) -> str:
     h = (bc or {}).get("bar_height_m")
     if h is None or not math.isfinite(h):
         return ""
-    return f"; for the bar every body point clears ({h:.2f} m): {decathlon_points(h)} points"
+    bar = _bar_set(h)
+    return f"; for the bar every body point clears ({bar:.2f} m): {decathlon_points(bar)} points"
 
 
 def clearance_html(run: Run) -> list[str]:
