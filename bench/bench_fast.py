@@ -224,6 +224,11 @@ def main(argv=None):
                 rebuilt.append((pr.wall_s, sum(x["build_time_s"] for x in pr.result.stats["solves"]),
                                 pr.result.stats["iterations"], pr.result.stats["solves"][0]["nlp"],
                                 cpu, pr.result.peak_height_m))
+                # the NLP just built (interpreted, the cache off) is now the one in memory: the
+                # next repeat's "reused" runs would reuse it (until 2026-12-24 they did, so
+                # their median was mostly of the interpreted NLP); the compiled one back first
+                STRUCTURES.clear()
+                sw.solve_point(point, "reoptimised", starts)
             out["point"] = dict(first_s=first.wall_s, reused=reused, rebuilt=rebuilt,
                                 cold_options=cold_opts, warm_options=warm_opts)
             for name, rows in (("NLP reused", reused), ("NLP built per point", rebuilt),
