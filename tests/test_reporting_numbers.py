@@ -455,3 +455,28 @@ def test_the_simulate_command_says_which_limits_a_valid_vault_breaks(problem):
     first, second = text.splitlines()[:2]
     assert first.startswith("outcome: valid")
     assert second.startswith("but it breaks 4 limits of the problem: wrist torque rate -5347 N m/s")
+
+
+def test_the_closest_vault_of_an_optimiser_that_found_none_is_not_called_valid():
+    """An optimiser that found no valid vault writes its closest one; that vault may fly as a
+    valid vault does (towards the mat, over the bar zone) and still miss a limit (here the
+    pole's energy at take-off, 585 J against 469.9 J). The report's verdict read "valid vault"
+    in green, with its decathlon points, under "optimiser: NOT converged"; `vaultopt export`
+    printed "valid". Now it is no valid vault, in words, everywhere."""
+    run = rn.load_run(ROOT / "results" / "reijne2016-10.2-free-stiffness", label="optimal")
+    hand = rn.load_run(ROOT / "results" / "reijne2016-10.2-free-stiffness-handtuned",
+                       label="hand-tuned")
+    assert run.outcome == "valid" and run.summary["converged"] is False
+    assert not run.valid and run.decathlon_points is None
+    assert run.not_converged.startswith("no valid vault: no vault meets every limit")
+    html = rp.report_html(run, [hand], None, phase_events(run), _cheap_figs([run, hand]))
+    verdict = html.split("Verdict<br>", 1)[1].split("</span>", 1)[0]
+    assert verdict == "<span class='big bad'>no valid vault (the closest found)", verdict
+    assert "no vault meets every limit" in html.split("Verdict<br>", 1)[1].split("</div>")[0]
+    assert any(w.startswith("optimal is not a valid vault: no vault meets every limit")
+               for w in cmp.differences(run, hand))
+    ttl = fg.vault_diagrams([run, hand]).axes[0].get_title().splitlines()[0]
+    assert ttl.endswith("(closest found, not valid)"), ttl
+    # a converged, verified optimum is unchanged
+    opt = rn.load_run(ROOT / "results" / "reijne2016", label="optimal")
+    assert opt.valid and opt.not_converged is None and opt.decathlon_points == 1425

@@ -75,6 +75,8 @@ def cmd_export(a) -> int:
     pts = r.decathlon_points
     print(f"{r.label}: {peak}, {'no' if pts is None else pts} decathlon points, "
           f"{r.outcome.replace('_', ' ')}"
+          + (f", but NOT a valid vault: {r.not_converged} (the closest vault found)"
+             if r.not_converged and r.outcome == "valid" else "")
           + (f", NOT verified ({r.not_verified})" if r.not_verified else "")
           + (f", but it {r.breaks_limits}" if r.breaks_limits else ""))
     names = ", ".join(f"{ex.safe_name(x.label)}_technique.csv" for x in runs)

@@ -404,8 +404,7 @@ def differences(a: Run, b: Run) -> list[str]:
         out.append(f"only {A if math.isfinite(ha) else B} releases the pole")
     for r in (a, b):
         if not r.valid:
-            why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
-            out.append(f"{r.label} is not a valid vault: {why} (no decathlon points)")
+            out.append(f"{r.label} is not a valid vault: {r.invalid_reason} (no decathlon points)")
         elif r.not_verified:
             out.append(f"{r.label} is not verified: {r.not_verified}")
         elif r.breaks_limits:

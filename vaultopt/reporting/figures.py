@@ -346,8 +346,11 @@ def _size_for(xl, yl, w, extra_w=0.0, extra_h=0.7, h_max=7.5):
 
 
 def _verdict_note(run) -> str:
-    """", not verified" or ", breaks limits" after a valid run's outcome, as the report's
-    verdict says (docs/reports.md); "" otherwise."""
+    """", closest found, not valid" (an optimiser that found no valid vault), ", not verified"
+    or ", breaks limits" after a valid outcome, as the report's verdict says (docs/reports.md);
+    "" otherwise."""
+    if getattr(run, "not_converged", None) and getattr(run, "outcome", "") == "valid":
+        return ", closest found, not valid"
     if getattr(run, "not_verified", None):
         return ", not verified"
     if getattr(run, "breaks_limits", None):

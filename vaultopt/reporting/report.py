@@ -305,9 +305,8 @@ def coach_changes(a: Run, b: Run, intervals) -> list[str]:
                    f"{html.escape(b.label)} ({ha:.2f} m against {hb:.2f} m{pts}).")
     for r in (a, b):
         if not r.valid:
-            why = r.summary.get("outcome_reason") or r.outcome.replace("_", " ")
-            out.append(f"{html.escape(r.label)} is not a valid vault: {html.escape(why)} "
-                       "(no decathlon points).")
+            out.append(f"{html.escape(r.label)} is not a valid vault: "
+                       f"{html.escape(r.invalid_reason)} (no decathlon points).")
         elif r.not_verified:
             out.append(f"{html.escape(r.label)} is not verified: "
                        f"{html.escape(r.not_verified)}.")
@@ -677,7 +676,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
     h = run.peak_height_m
     pts = run.decathlon_points
     valid = run.valid
-    out_txt = run.outcome.replace("_", " ")
+    out_txt = ("no valid vault (the closest found)" if run.not_converged
+               else run.outcome.replace("_", " "))
     bz = run.bar_zone
     parts = ["<!DOCTYPE html>", "<html lang='en'><head><meta charset='utf-8'>",
              f"<title>Vault report — {e(run.label)}</title>",
@@ -696,6 +696,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         st = run.summary.get("status", "")
         solver = (f"<br><span class='small'>optimiser: {'converged' if conv else 'NOT converged'}"
                   f"{' — ' + e(str(st)) if st else ''}</span>")
+        if run.not_converged:
+            solver += f"<br><span class='small bad'>{e(run.not_converged)}</span>"
         rb = run.summary.get("robust")
         if rb:    # the verdict above is the nominal vault's: say whether the profile is robust
             n_ok = rb["n_scenarios"] - len(rb["invalid"])

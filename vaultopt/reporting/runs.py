@@ -99,8 +99,7 @@ class Run:
         if self.decathlon_points is not None:
             return None
         if not self.valid:
-            why = (self.summary.get("outcome_reason") or self.outcome.replace("_", " "))
-            return f"not a valid vault: {why}"
+            return f"not a valid vault: {self.invalid_reason}"
         return self.summary.get("decathlon_points_reason") or "no peak height"
 
     @property
@@ -119,7 +118,32 @@ class Run:
 
     @property
     def valid(self) -> bool:
-        return self.outcome == "valid"
+        """A valid vault: the (re-simulated) vault releases towards the mat and peaks over the
+        bar zone and, for an optimiser's result, the optimiser converged. The closest vault of
+        an optimiser that found no valid one (``not_converged``) may fly so and still miss a
+        limit (the take-off energy, a release angle): it is not valid."""
+        return self.outcome == "valid" and self.not_converged is None
+
+    @property
+    def not_converged(self) -> str | None:
+        """Why an optimiser's result is only the closest vault it found, in words (the first
+        clause of its message: "no valid vault: no vault meets every limit (...)"), or None when
+        it converged or the run is no optimiser result."""
+        if self.kind != "optimise" or self.summary.get("converged", True) is not False:
+            return None
+        msg = str(self.summary.get("message") or "").split("; ")[0].strip()
+        return msg or "the optimiser found no vault within every limit"
+
+    @property
+    def invalid_reason(self) -> str:
+        """Why the run is not a valid vault, in words ("" when it is)."""
+        if self.valid:
+            return ""
+        if self.not_converged and self.outcome == "valid":
+            why = self.not_converged.removeprefix("no valid vault: ")
+            return (f"{why} (the closest vault found, which flies as a valid vault would but "
+                    "misses a limit)")
+        return str(self.summary.get("outcome_reason") or self.outcome.replace("_", " "))
 
     @property
     def limits_broken(self) -> list[str]:
