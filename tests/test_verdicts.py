@@ -207,15 +207,22 @@ def test_robustness_stiff_pole_is_infeasible_in_words():
 
 
 @pytest.mark.slow
-def test_robustness_light_slow_athlete_is_not_declared_infeasible():
-    """The light, slow athlete of issue 10: with every limit held at t = 0 no mesh up to 48
-    intervals solves it, but the least violation still shrinks (0.068 -> 0.035 -> 0.012): the
-    verdict says "not proven infeasible", never "no vault meets every limit" (~60 s)."""
+def test_robustness_light_slow_athlete_verdict_follows_the_rule():
+    """The light, slow athlete of issue 10 (~60 s): its verdict is the rule's, read off its own
+    least violations: "no vault meets every limit" only when the last finer mesh shrank it by
+    less than 30 % (optimise.SHRINK), else "not proven infeasible". With M1(0) free it was
+    undecided (0.068 -> 0.035 -> 0.012, still shrinking); with the wrist torque at take-off
+    fixed it is decided (0.63 -> 0.47 on 12 -> 24 intervals, -25 %, 2026-12-24)."""
+    from vaultopt.solve.optimise import SHRINK
     r = _suite_case("light_slow")
-    assert r["verdict"] == "undecided", r["message"]
-    assert "not proven infeasible" in r["message"]
     lv = [float(x) for x in r["least_violation"].split()]
-    assert all(b < a for a, b in zip(lv, lv[1:])), lv
+    if r["verdict"] == "infeasible":
+        assert "no vault meets every limit" in r["message"]
+        assert lv[-1] >= SHRINK * lv[-2], lv
+    else:
+        assert r["verdict"] == "undecided", r["message"]
+        assert "not proven infeasible" in r["message"]
+        assert all(b < SHRINK * a for a, b in zip(lv, lv[1:])), lv
 
 
 def test_first_solve_expects_an_infeasible_problem(monkeypatch):

@@ -73,10 +73,10 @@ def cmd_export(a) -> int:
     peak = (f"peak {h:.3f} m" if math.isfinite(h) else
             "no peak height (the re-simulated vault gives none)")
     pts = r.decathlon_points
+    closest = r.not_converged and r.outcome == "valid"   # flies as a valid vault, misses a limit
     print(f"{r.label}: {peak}, {'no' if pts is None else pts} decathlon points, "
-          f"{r.outcome.replace('_', ' ')}"
-          + (f", but NOT a valid vault: {r.not_converged} (the closest vault found)"
-             if r.not_converged and r.outcome == "valid" else "")
+          + (f"NOT a valid vault: {r.invalid_reason}" if closest
+             else r.outcome.replace('_', ' '))
           + (f", NOT verified ({r.not_verified})" if r.not_verified else "")
           + (f", but it {r.breaks_limits}" if r.breaks_limits else ""))
     names = ", ".join(f"{ex.safe_name(x.label)}_technique.csv" for x in runs)

@@ -719,7 +719,8 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
                else "valid vault") if valid else e(out_txt)
     hv = _fmt(h, ".2f")
     parts.append("<div class='headline'>"
-                 f"<div>Predicted height<br><span class='big'>{hv} m</span><br>"
+                 f"<div>{'Predicted height' if valid else 'Height reached (not a valid vault)'}"
+                 f"<br><span class='big'>{hv} m</span><br>"
                  f"<span class='small'>highest point of the centre of mass above the ground"
                  f"{_bar_words(run)}</span></div>"
                  f"<div>Decathlon points<br><span class='big'>{pts if pts is not None else '—'}"

@@ -147,8 +147,11 @@ def suggest_pole(problem: Problem, init=None, progress=None, time_limit=None,
                "no vault meets every limit" if r.stats.get("solved") == "infeasible" else
                f"stopped by the {r.stats['cap']} limit" if r.stats.get("cap") else
                f"the solve failed ({r.status})")
+        flew = r.sim.outcome.replace("_", " ")
+        if r.sim.outcome == "valid":   # released and peaked over the zone, a limit missed
+            flew = "it flies as a valid vault would but misses a limit"
         text = (f"no pole within {window} gives a verified valid vault either ({why}; the "
-                f"closest: B {B:.0f} N m², L {L:.2f} m, {r.sim.outcome.replace('_', ' ')})")
+                f"closest: B {B:.0f} N m², L {L:.2f} m: {flew})")
     out["message"] = r.message
     out["wall_time_s"] = time.perf_counter() - t0
     out["text"] = text
