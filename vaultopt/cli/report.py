@@ -73,9 +73,8 @@ def cmd_export(a) -> int:
     peak = (f"peak {h:.3f} m" if math.isfinite(h) else
             "no peak height (the re-simulated vault gives none)")
     pts = r.decathlon_points
-    closest = r.not_converged and r.outcome == "valid"   # flies as a valid vault, misses a limit
     print(f"{r.label}: {peak}, {'no' if pts is None else pts} decathlon points, "
-          + (f"NOT a valid vault: {r.invalid_reason}" if closest
+          + (f"NOT a valid vault: {r.invalid_reason}" if r.closest_only
              else r.outcome.replace('_', ' '))
           + (f", NOT verified ({r.not_verified})" if r.not_verified else "")
           + (f", but it {r.breaks_limits}" if r.breaks_limits else ""))

@@ -27,7 +27,7 @@ from vaultopt.problem.tables import (LIMITS, OBJECTIVE_TABLE, OPTIMISATION, POLE
                                      limit_keys)
 from vaultopt.problem.torques_csv import check_times, load_torques_csv
 from vaultopt.problem.types import (Athlete, Limits, Optimisation, Problem, Robust, Simulation,
-                                    Takeoff, hand_position)
+                                    Takeoff, hand_position, takeoff_wrist_torque)
 from vaultopt.problem.validate import Bad, ProblemError, Table, describe
 
 if sys.version_info >= (3, 11):
@@ -480,8 +480,7 @@ def _check_wrist_torque(takeoff: Takeoff, torques: TorqueProfile | None):
 def _check_wrist_torque_bound(takeoff: Takeoff, torques: TorqueProfile | None, limits: Limits):
     """The wrist torque at take-off that every optimum starts with within the wrist's torque
     bound ``limits.M1_max``: an optimum cannot start beyond it."""
-    m0 = (takeoff.wrist_torque if takeoff.wrist_torque is not None
-          else float(torques.value(0.0)[0]) if torques is not None else 0.0)
+    m0 = takeoff_wrist_torque(takeoff, torques)
     if abs(m0) > limits.M1_max:
         key = "takeoff.wrist_torque" if takeoff.wrist_torque is not None else "torques.M1"
         raise Bad(key, f"the wrist torque at take-off, {m0!r} N m, is beyond the wrist's torque "

@@ -280,11 +280,7 @@ class Problem:
         chord it fixes the pole's bend, so the pole's strain energy at take-off is part of the
         given take-off, not a choice of the optimiser (docs/optimisation.md, "The pole's energy
         at take-off")."""
-        if self.takeoff.wrist_torque is not None:
-            return float(self.takeoff.wrist_torque)
-        if self.torques is not None:
-            return float(self.torques.value(0.0)[0])
-        return 0.0
+        return takeoff_wrist_torque(self.takeoff, self.torques)
 
     @property
     def takeoff_hands(self) -> tuple[float, float]:
@@ -309,6 +305,16 @@ class Problem:
     def to_toml(self) -> str:
         """The problem as TOML text; ``load_problem`` of it gives an equal problem."""
         return dumps_toml(self.to_dict())
+
+
+def takeoff_wrist_torque(takeoff: Takeoff, torques: TorqueProfile | None) -> float:
+    """The wrist torque M1 (N m) at take-off: ``[takeoff] wrist_torque``, else the [torques]
+    profile's M1 at t = 0, else 0 (:attr:`Problem.takeoff_wrist_torque`)."""
+    if takeoff.wrist_torque is not None:
+        return float(takeoff.wrist_torque)
+    if torques is not None:
+        return float(torques.value(0.0)[0])
+    return 0.0
 
 
 def hand_position(athlete: Athlete, takeoff: Takeoff) -> tuple[float, float]:

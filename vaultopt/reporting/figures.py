@@ -349,7 +349,7 @@ def _verdict_note(run) -> str:
     """", closest found, not valid" (an optimiser that found no valid vault), ", not verified"
     or ", breaks limits" after a valid outcome, as the report's verdict says (docs/reports.md);
     "" otherwise."""
-    if getattr(run, "not_converged", None) and getattr(run, "outcome", "") == "valid":
+    if getattr(run, "closest_only", False):
         return ", closest found, not valid"
     if getattr(run, "not_verified", None):
         return ", not verified"

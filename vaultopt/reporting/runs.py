@@ -135,11 +135,17 @@ class Run:
         return msg or "the optimiser found no vault within every limit"
 
     @property
+    def closest_only(self) -> bool:
+        """The closest vault of an optimiser that found no valid one, flying as a valid vault
+        would (towards the mat, over the bar zone) but missing a limit."""
+        return bool(self.not_converged) and self.outcome == "valid"
+
+    @property
     def invalid_reason(self) -> str:
         """Why the run is not a valid vault, in words ("" when it is)."""
         if self.valid:
             return ""
-        if self.not_converged and self.outcome == "valid":
+        if self.closest_only:
             why = self.not_converged.removeprefix("no valid vault: ")
             return (f"{why} (the closest vault found, which flies as a valid vault would but "
                     "misses a limit)")
