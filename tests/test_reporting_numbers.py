@@ -477,6 +477,8 @@ def test_the_closest_vault_of_an_optimiser_that_found_none_is_not_called_valid()
                for w in cmp.differences(run, hand))
     ttl = fg.vault_diagrams([run, hand]).axes[0].get_title().splitlines()[0]
     assert ttl.endswith("(closest found, not valid)"), ttl
+    ttl = fg.vault_diagram(run).axes[0].get_title().splitlines()[0]   # it read "valid, closest..."
+    assert ttl == "optimal — not a valid vault (closest found)", ttl
     # a converged, verified optimum is unchanged
     opt = rn.load_run(ROOT / "results" / "reijne2016", label="optimal")
     assert opt.valid and opt.not_converged is None and opt.decathlon_points == 1425

@@ -367,7 +367,10 @@ def vault_diagram(run, every: float = 0.1, w=5.0) -> Figure:
     ax = fig.add_subplot()
     _scene(ax, [run], xl, yl)
     out = str(getattr(run, "outcome", run.summary.get("outcome", ""))).replace("_", " ")
-    out += _verdict_note(run)
+    # the closest vault of an optimiser that found none: its outcome word "valid" would read
+    # "valid, closest found, not valid"
+    out = "not a valid vault (closest found)" if getattr(run, "closest_only", False) else (
+        out + _verdict_note(run))
     pole = pole_text(run)
     draw_vault(ax, run, every, shapes=shapes,
                title=f"{_label(run)} — {out}"
