@@ -172,8 +172,10 @@ def _never_converging(calls, flag):
     never."""
     from types import SimpleNamespace
 
-    def fake_optimise(problem, init=None, diagnose=True, feasibility_first=False):
-        calls.append(dict(diagnose=diagnose, feasibility_first=feasibility_first)[flag])
+    def fake_optimise(problem, init=None, diagnose=True, feasibility_first=False,
+                      refine_below=None):
+        calls.append(dict(diagnose=diagnose, feasibility_first=feasibility_first,
+                          refine_below=refine_below)[flag])
         return SimpleNamespace(converged=False, status="Infeasible", stats=dict(
             iterations=3, solved="infeasible", constraint_violation=1.0))
     return fake_optimise
@@ -196,6 +198,32 @@ def test_least_work_diagnosis_only_when_asked(monkeypatch, ref):
     a = build_parser("sweep").parse_args(["sweep", "p.toml", "--vary", "pole.length=4.4:4.6:2",
                                           "--diagnose"])
     assert a.diagnose is True
+
+
+def test_a_retry_gets_the_closest_first_mesh_violation_and_loses_to_a_refined_verdict(
+        monkeypatch, ref):
+    """A point's later starts get ``refine_below`` = the least first-mesh violation of the
+    starts before (None for the first, and from a start without a verdict nothing); a retry
+    stopped as no closer (``NOT_CLOSER``) is not reported over a refined verdict, even with
+    a smaller constraint violation on its coarser mesh."""
+    from types import SimpleNamespace
+    calls = []
+    outcomes = iter([(None, 2.0, None), ([0.5, 0.45], 1.0, "no longer shrinking"),
+                     ([0.7], 0.1, sw.NOT_CLOSER), ([0.6], 0.2, sw.NOT_CLOSER)])
+
+    def fake_optimise(problem, init=None, diagnose=True, feasibility_first=False,
+                      refine_below=None):
+        calls.append(refine_below)
+        lv, cv, stopped = next(outcomes)
+        verdict = None if lv is None else dict(least_violation=lv, stopped=stopped)
+        return SimpleNamespace(converged=False, status="Infeasible", stats=dict(
+            iterations=3, solved="failed" if lv is None else "infeasible",
+            constraint_violation=cv, verdict=verdict))
+    monkeypatch.setattr(sw, "optimise", fake_optimise)
+    starts = [("a", None), ("b", None), ("c", None), (sw.OWN_GUESS, None)]
+    pr = sw.solve_point(ref, "reoptimised", starts, own_guess_verdict=True)
+    assert calls == [None, None, 0.5, 0.5]
+    assert pr.start == "b" and pr.result.stats["verdict"]["stopped"] == "no longer shrinking"
 
 
 def test_own_guess_goes_straight_to_the_verdict_away_from_the_seed(monkeypatch, ref):

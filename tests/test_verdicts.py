@@ -290,3 +290,46 @@ def test_finer_feasibility_phases_get_their_own_ipopt_options(monkeypatch):
     assert [s["mesh_intervals"] for s in phases] == [4, 8], r.stats["solves"]
     assert phases[0]["status"] == "Solve_Succeeded" and phases[0]["iterations"] > 2
     assert phases[1]["status"] == "Maximum_Iterations_Exceeded" and phases[1]["iterations"] == 2
+
+
+def test_a_retry_no_closer_on_the_first_mesh_is_not_refined():
+    """``optimise(refine_below=v)`` (a sweep point's retry from another start, v the least
+    violation an earlier start reached on the first mesh): a verdict whose first-mesh least
+    violation is not below v stops there (``NOT_CLOSER``, said in the message, not as "still
+    shrinking"); one below v goes on to the finer mesh as the plain verdict does."""
+    import vaultopt.solve.optimise as opt
+
+    p = reference(limits={"M2_max": 40.0},
+                  optimisation={"mesh_intervals": 4, "verdict_max_mesh": 8})
+    plain = optimise(p, diagnose=False, feasibility_first=True)
+    v = plain.stats["verdict"]
+    assert v["meshes"] == [4, 8] and v["stopped"] != opt.NOT_CLOSER, v
+    lv4 = v["least_violation"][0]
+    same = optimise(p, diagnose=False, feasibility_first=True, refine_below=lv4)
+    vs = same.stats["verdict"]
+    assert vs["meshes"] == [4] and vs["stopped"] == opt.NOT_CLOSER, vs
+    assert not opt.conclusive(vs) and "earlier start" in same.message
+    assert "still shrinking" not in same.message
+    closer = optimise(p, diagnose=False, feasibility_first=True, refine_below=1.01 * lv4)
+    assert closer.stats["verdict"]["meshes"] == [4, 8]
+    assert closer.stats["verdict"]["least_violation"] == v["least_violation"]
+
+
+def test_the_first_feasibility_phase_from_the_hand_tuned_vault_on_a_long_stiff_pole_converges():
+    """From the hand-tuned vault on B 2700 N m^2, L 5.0 m, the feasibility phase on the first
+    mesh (``FIRST_ELASTIC_OPTIONS``, the monotone barrier) converges in 112 iterations; with
+    the adaptive barrier it ran into a nearly singular KKT system (0.3-0.6 s per iteration in
+    MUMPS) and, capped at 150 iterations here, fails (measured: 99 iterations in 57 s, the
+    time limit)."""
+    import vaultopt.solve.optimise as opt
+
+    assert opt.FIRST_ELASTIC_OPTIONS["mu_strategy"] == "monotone"
+    from vaultopt.problem.keys import set_keys
+
+    p = set_keys(reference(optimisation={"verdict_max_mesh": 12, "max_iter": 150}),
+                 {"pole.stiffness": 2700.0, "pole.length": 5.0})   # as a sweep point
+    r = optimise(p, diagnose=False, feasibility_first=True)
+    first = r.stats["solves"][0]
+    assert first["what"].startswith("feasibility phase") and first["mesh_intervals"] == 12
+    assert first["status"] == "Solve_Succeeded", r.stats["solves"]
+    assert r.stats["solved"] == "infeasible" and r.stats["verdict"]["meshes"] == [12]

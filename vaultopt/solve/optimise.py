@@ -184,8 +184,24 @@ FIRST_SOLVE_OPTIONS = {"expect_infeasible_problem": "yes"}
 #: violations (to 2-3 digits), 4138 -> 3482 iterations. From mu = 1e-3 the light, slow
 #: athlete's 24-interval phase stalled instead (34 iterations in 52 s).
 FINER_ELASTIC_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-4}
+#: Ipopt options of the feasibility phase on the first mesh (from the start the optimisation
+#: was given: the hand-tuned vault simulated, or a neighbour's optimum): the monotone barrier
+#: from Ipopt's initial mu = 0.1. The adaptive barrier ran, from the hand-tuned vault on
+#: B 2700 N m^2, L 5.0 m (and 2600, 5.0), into a nearly singular KKT system: regularisation up
+#: to 1e15, 0.3-0.6 s per iteration in MUMPS (98 % of the time; function evaluations 1 %), the
+#: 60 s time limit hit after 99-248 iterations, no verdict. Measured (docs/benchmarks.md, "The
+#: grid, ninth round"): from the hand-tuned vault on the 56 points B 2600-3200 x L 4.3-5.0 the
+#: monotone phase converges at every point (the adaptive one at 54), in 3871 against 3681
+#: iterations, the same least violation at 45, at the 9 others within 2.2 % (lower at 7, one of
+#: them by 14 %; higher at 2); bench/robustness.py: the same verdict for all 25 problems, 4904 against 5253
+#: iterations, the least violation the same or smaller (speed_8.5 0.35 -> 0.12 on 12
+#: intervals, light 0.22 -> 0.12)
+FIRST_ELASTIC_OPTIONS = {"mu_strategy": "monotone", "mu_init": 0.1}
 #: why a verdict's search stopped when it is conclusive (``info["stopped"]``)
 NOT_SHRINKING = "no longer shrinking"
+#: why a verdict's search stopped after its first mesh when an earlier start of the same
+#: problem came closer there (``optimise``'s ``refine_below``; ``info["stopped"]``)
+NOT_CLOSER = "no closer than an earlier start"
 #: how a result's message begins when no vault meets every limit (a conclusive verdict)
 PROVEN_WORDS = "no valid vault: no vault meets every limit"
 #: Ipopt statuses that mean a cap stopped the solve (not an answer about the problem)
@@ -312,7 +328,8 @@ def _finer(tr: Transcription) -> np.ndarray:
     return np.repeat(tr.frac / 2.0, 2)
 
 
-def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool):
+def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool,
+             refine_below: float | None = None):
     """After a failed first solve on ``tr``: is there a vault meeting every limit?
 
     1. The feasibility phase on the same mesh (elastic problem). All slacks zero: the problem
@@ -325,6 +342,11 @@ def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool):
     3. Still infeasible: the least-work diagnosis on the finest mesh (``_least_work``), which
        may find a vault within the work limit ("recovered") or gives the work threshold.
 
+    ``refine_below``: the least violation an earlier start of the same problem reached on this
+    first mesh (and refined from). A least violation here no smaller stops the search after
+    the first mesh (``NOT_CLOSER``): this start is no closer to a valid vault, and its
+    refinement would repeat the earlier one's.
+
     Returns (transcription, solve output, how, info): how is "recovered", "infeasible" (the
     output is the least-violation vault of the finest mesh, mapped onto a transcription of the
     original problem) or "failed" (no elastic solution: the first solve's last iterate).
@@ -334,7 +356,7 @@ def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool):
     if run.expired():
         info["stopped"] = "time limit"
         return tr, first, "failed", info
-    el, oe = _elastic(run, tr.frac, guess)
+    el, oe = _elastic(run, tr.frac, guess, FIRST_ELASTIC_OPTIONS)
     prev = None
     while True:
         if oe is None or not oe["success"]:
@@ -363,6 +385,9 @@ def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool):
                  + "; ".join(info["misses"]) + ")")
         if prev is not None and total > SHRINK * prev:
             info["stopped"] = NOT_SHRINKING
+            break
+        if prev is None and refine_below is not None and total >= refine_below:
+            info["stopped"] = NOT_CLOSER
             break
         if 2 * el.N > o.verdict_max_mesh:
             info["stopped"] = f"mesh cap ({o.verdict_max_mesh} intervals)"
@@ -553,6 +578,8 @@ def stop_words(stop: str, time_limit_s: float, verdict_max_mesh=None) -> str:
     of the feasibility phase (...) on the next finer mesh"."""
     if stop == "time limit":
         return f"the time limit of {time_limit_s:g} s"
+    if stop == NOT_CLOSER:
+        return "an earlier start that came closer on the first mesh"
     if stop.startswith("mesh cap"):
         return ("the finest mesh allowed (optimisation.verdict_max_mesh"
                 + (f" = {verdict_max_mesh})" if verdict_max_mesh is not None else ")"))
@@ -560,7 +587,8 @@ def stop_words(stop: str, time_limit_s: float, verdict_max_mesh=None) -> str:
 
 
 def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_limit=None,
-             max_iter=None, feasibility_first=False) -> OptimiseResult:
+             max_iter=None, feasibility_first=False,
+             refine_below: float | None = None) -> OptimiseResult:
     """Optimal torques (and pole / take-off where free) for ``problem``; see module docstring.
 
     ``init``: None, or (trajectory columns, TorqueProfile, T) of an earlier result.
@@ -575,6 +603,9 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
     neighbours has one). The verdict rests on the same feasibility phases from the same start;
     a feasibility phase that meets every limit is solved again from there ("recovered"), and
     if no feasibility phase converges the ordinary first solve runs after all.
+    ``refine_below``: for a retry from another start (a sweep point), the least violation an
+    earlier start reached on the first mesh; a verdict from this start no closer there is not
+    refined (``_verdict``; ``stats["verdict"]["stopped"]`` is ``NOT_CLOSER``).
     """
     o = problem.optimisation
     run = _Run(problem, progress, time_limit, max_iter)
@@ -600,7 +631,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
         tr = run.transcription(mesh)
         out = None
         if attempt == 0 and feasibility_first:
-            tr, out, how, verdict = _verdict(run, tr, None, guess, diagnose)
+            tr, out, how, verdict = _verdict(run, tr, None, guess, diagnose, refine_below)
             if out is None:        # no feasibility phase converged: the first solve after all
                 verdict = None
         decided = out is not None
@@ -613,11 +644,11 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
             how = "direct" if last is None else last.how
         if not out["success"] and not decided:
             if attempt == 0:
-                tr, out, how, verdict = _verdict(run, tr, out, guess, diagnose)
+                tr, out, how, verdict = _verdict(run, tr, out, guess, diagnose, refine_below)
             else:
                 # a refined mesh failed where the coarser one converged: its feasibility phase
                 # only; otherwise the coarser mesh's solution stays the answer
-                el, oe = _elastic(run, tr.frac, guess)
+                el, oe = _elastic(run, tr.frac, guess, FIRST_ELASTIC_OPTIONS)
                 if (oe is not None and oe["success"]
                         and max(_call(el.slacks, oe["w"]).values(), default=0) <= FEASIBLE_SLACK):
                     o2 = run.solve(tr, _call(tr.pack, _call(el.unpack, oe["w"])),
@@ -684,6 +715,10 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
         if conclusive(verdict):
             msg.append(f"{PROVEN_WORDS} ({_mesh_words(verdict)}: "
                        "no longer shrinking with a finer mesh)")
+        elif verdict["stopped"] == NOT_CLOSER:
+            msg.append(f"no valid vault found from this start: {_mesh_words(verdict)}, no "
+                       "smaller than from an earlier start, whose search went on to finer "
+                       "meshes")
         else:
             why = stop_words(verdict["stopped"], run.time_limit, o.verdict_max_mesh)
             msg.append(f"no valid vault found, not proven infeasible: {_mesh_words(verdict)}, "

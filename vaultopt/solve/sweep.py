@@ -17,7 +17,10 @@ k - 1; it is submitted once its parents are finished, with their optima as start
 parents first, in axis order), then the problem's own guess, which away from the seed goes
 straight to the verdict's feasibility phase (``optimise``'s ``feasibility_first``: the walk
 reaches it only when no parent's optimum was there or those starts failed). A point that fails
-from one start is tried from the next before it is reported as infeasible. The starts of a
+from one start is tried from the next before it is reported as infeasible; a later start whose
+verdict comes no closer on the first mesh than an earlier one's (its least violation no
+smaller) is not refined further (``optimise``'s ``refine_below``: its finer meshes would repeat
+the earlier search), and the most telling attempt is reported. The starts of a
 point depend only on the grid, never on which worker finished first, so a sweep gives the same
 table on one worker or many, and when resumed.
 
@@ -64,7 +67,7 @@ from vaultopt.problem.parse import problem_from_dict
 from vaultopt.problem.types import Problem
 from vaultopt.problem.validate import ProblemError
 from vaultopt.solve import workflows as wf
-from vaultopt.solve.optimise import OptimiseResult, optimise
+from vaultopt.solve.optimise import NOT_CLOSER, OptimiseResult, optimise
 from vaultopt.solve.simulate import SimResult
 
 log = logging.getLogger(__name__)
@@ -311,7 +314,10 @@ def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS
     -------
     PointResult
         The converged attempt, or if none converged the most telling failure (a
-        least-violation vault before a failed solve, then the smallest constraint violation).
+        least-violation vault before a failed solve, a refined verdict before one stopped as
+        no closer than an earlier start, then the smallest constraint violation). A start
+        after the first gets ``refine_below`` = the least violation on the first mesh of the
+        starts before it (``optimise``).
 
     Notes
     -----
@@ -329,16 +335,21 @@ def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS
     starts = list(starts) or [(OWN_GUESS, None)]
     tried = []
     best = None
+    closest = None       # the least violation on the first mesh of the starts so far
     for k, (label, init) in enumerate(starts):
         ta = time.perf_counter()
         res = optimise(problem, init=init, diagnose=diagnose and k == len(starts) - 1,
-                       feasibility_first=own_guess_verdict and label == OWN_GUESS)
+                       feasibility_first=own_guess_verdict and label == OWN_GUESS,
+                       refine_below=closest)
         tried.append(dict(start=label, converged=bool(res.converged), status=res.status,
                           iterations=int(res.stats.get("iterations", 0)),
                           wall_s=time.perf_counter() - ta))
         if res.converged:
             best = (label, res)
             break
+        lv = first_mesh_violation(res)
+        if lv is not None and (closest is None or lv < closest):
+            closest = lv
         log.info(f"{problem.name}: not converged from {label} ({res.status}); "
                  + ("trying the next start" if k < len(starts) - 1 else "no start left"))
         if best is None or _better_failure(res, best[1]):
@@ -347,11 +358,22 @@ def solve_point(problem: Problem, technique: str, starts: Sequence = ((OWN_GUESS
                        start=best[0], attempts=tried)
 
 
+def first_mesh_violation(res: OptimiseResult) -> float | None:
+    """The least violation of a failed optimisation's verdict on its first mesh (None: no
+    feasibility phase converged there)."""
+    v = res.stats.get("verdict") or {}
+    lv = v.get("least_violation") or []
+    return float(lv[0]) if lv else None
+
+
 def _better_failure(a: OptimiseResult, b: OptimiseResult) -> bool:
-    """A least-violation vault says more than a failed solve; then the smaller violation."""
-    ka = (a.stats.get("solved") != "infeasible", a.stats.get("constraint_violation", math.inf))
-    kb = (b.stats.get("solved") != "infeasible", b.stats.get("constraint_violation", math.inf))
-    return ka < kb
+    """A least-violation vault says more than a failed solve, one whose search was refined more
+    than one stopped as no closer than an earlier start; then the smaller violation."""
+    def key(r):
+        stopped = (r.stats.get("verdict") or {}).get("stopped")
+        return (r.stats.get("solved") != "infeasible", stopped == NOT_CLOSER,
+                r.stats.get("constraint_violation", math.inf))
+    return key(a) < key(b)
 
 
 @dataclass
