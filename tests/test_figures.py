@@ -50,7 +50,9 @@ def test_overlay_figures_render(runs, name):
     _assert_nontrivial_png(fg.figure_bytes(fig, "png"))
     axes = [a for a in fig.axes if a.get_visible() and a.get_label() != "<colorbar>"]
     ax = axes[0]
-    assert any("(s)" in a.get_xlabel() or "(m)" in a.get_xlabel() for a in axes)
+    # times in ms where people read them (the columns stay in s)
+    assert any("(ms)" in a.get_xlabel() or "(m)" in a.get_xlabel() for a in axes)
+    assert not any("(s)" in a.get_xlabel() for a in axes)
     for a in axes:                                            # units on every axis
         assert "(" in a.get_ylabel() or a is not ax and a.get_ylabel() == ""
     if name not in ("vault_diagrams", "com_path_figure"):

@@ -24,6 +24,7 @@ from vaultopt.reporting import report as rp
 from vaultopt.reporting import runs as rn
 from vaultopt.reporting.phases import phase_events, phase_intervals
 from vaultopt.reporting.text import dominant_sense, limits_words, num, torque_sense, torque_words
+from vaultopt.reporting import text as txt
 from vaultopt.results.writing import simulation_summary
 from vaultopt.solve.workflows import simulate_problem
 
@@ -455,6 +456,20 @@ def test_the_simulate_command_says_which_limits_a_valid_vault_breaks(problem):
     first, second = text.splitlines()[:2]
     assert first.startswith("outcome: valid")
     assert second.startswith("but it breaks 4 limits of the problem: wrist torque rate -5347 N m/s")
+
+
+def test_the_report_gives_the_solver_status_in_words(alt):
+    """The report's headline read "optimiser: converged — Solve_Succeeded" (Ipopt's word) to a
+    coach; it now says what the status means, the solver's word after it."""
+    run = rn.load_run(ROOT / "results" / "reijne2016")
+    html = rp.report_html(run, [alt], None, phase_events(run), _cheap_figs([run, alt]))
+    assert ("optimiser: converged — optimal to the solver&#x27;s tolerance (solver status: "
+            "Solve_Succeeded)") in html
+    assert "converged — Solve_Succeeded" not in html
+    assert txt.status_words("Infeasible (least-violation vault)") == (
+        "no vault meets every limit; the closest one found (solver status: Infeasible "
+        "(least-violation vault))")
+    assert txt.status_words("Some_New_Status") == "solver status: Some_New_Status"
 
 
 def test_the_closest_vault_of_an_optimiser_that_found_none_is_not_called_valid():

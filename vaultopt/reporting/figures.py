@@ -27,6 +27,7 @@ matplotlib.use("Agg")
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.ticker import FuncFormatter  # noqa: E402
 
 from vaultopt.model.athlete import REIJNE2016_SEGMENTS, Chain  # noqa: E402
 from vaultopt.model.constants import BAR_ZONE, G, GROUND_Y  # noqa: E402
@@ -327,15 +328,27 @@ def draw_vault(ax, run, every: float = 0.1, title: str | None = None, vel_scale:
                     fontsize=8, zorder=8)
     if colorbar:
         sm = cm.ScalarMappable(norm=norm, cmap=cmap)
-        cb = ax.figure.colorbar(sm, ax=ax, shrink=0.6, pad=0.01)
-        cb.set_label("time from take-off (s)")
+        _time_colorbar(ax.figure.colorbar(sm, ax=ax, shrink=0.6, pad=0.01))
     ax.set_title(title if title is not None else _label(run))
 
 
+#: ms per s: figures show times as people read them (the columns stay in s)
+MS = 1e3
+#: the time axis of every figure against time
+TIME_LABEL = "time from take-off (ms)"
+
+
+def _time_colorbar(cb):
+    """A colour bar of times (its norm in s) labelled in ms."""
+    cb.formatter = FuncFormatter(lambda v, _pos: f"{v * MS:.0f}")
+    cb.update_ticks()
+    cb.set_label(TIME_LABEL)
+
+
 def _legend_note(ax, every, vel_scale=0.08):
-    ax.text(0.99, 0.99, f"every {every:g} s and at release: pole, athlete (every segment),\n"
-                        f"CoM velocity (red, {vel_scale * 10:.1f} m per 10 m/s); CoM dots every"
-                        " 0.02 s;\ndashed: flight to the peak; grey band: bar zone",
+    ax.text(0.99, 0.99, f"every {every * MS:.0f} ms and at release: pole, athlete (every "
+                        f"segment),\nCoM velocity (red, {vel_scale * 10:.1f} m per 10 m/s); CoM "
+                        "dots every 20 ms;\ndashed: flight to the peak; grey band: bar zone",
             transform=ax.transAxes, va="top", ha="right", fontsize=6.5, color="0.25")
 
 
@@ -408,9 +421,9 @@ def vault_diagrams(runs, every: float = 0.1) -> Figure:
         if k:
             ax.set_ylabel("")
     _legend_note(axes[-1], every)
-    cb = fig.colorbar(cm.ScalarMappable(norm=norm, cmap=matplotlib.colormaps["viridis"]),
-                      ax=list(axes), shrink=0.6, pad=0.01)
-    cb.set_label("time from take-off (s)")
+    _time_colorbar(fig.colorbar(cm.ScalarMappable(norm=norm,
+                                                  cmap=matplotlib.colormaps["viridis"]),
+                                ax=list(axes), shrink=0.6, pad=0.01))
     return fig
 
 
@@ -422,7 +435,7 @@ def _timeplot(runs, panels, title=None, w=6.5, h=None, ncols=1, legend_loc="best
     axes = np.atleast_1d(fig.subplots(nrow, ncols, sharex=True, squeeze=False)).ravel()
     for ax, (ylabel, series) in zip(axes, panels):
         for i, r in enumerate(runs):
-            t = _col(r, "time_s")
+            t = _col(r, "time_s") * MS
             for k, (cname, scale, lab) in enumerate(series):
                 if not _has(r, cname):
                     continue
@@ -447,7 +460,7 @@ def _timeplot(runs, panels, title=None, w=6.5, h=None, ncols=1, legend_loc="best
         col = [a for k, a in enumerate(axes[:len(panels)]) if k % ncols == c]
         if col:
             col[-1].tick_params(labelbottom=True)
-            col[-1].set_xlabel("time from take-off (s); dotted: release")
+            col[-1].set_xlabel(TIME_LABEL + "; dotted: release")
     if title:
         poles = poles_title(runs)
         fig.suptitle(title + (f"\n{poles}" if poles else ""),
@@ -525,14 +538,14 @@ def energies_figure(runs) -> Figure:
         r = runs[0]
         fig = new_figure(6.5, 3.8)
         ax = fig.add_subplot()
-        t = _col(r, "time_s")
+        t = _col(r, "time_s") * MS
         for k, (c, s, lab) in enumerate(ENERGY_SERIES):
             if _has(r, c):
                 ax.plot(t, _col(r, c) * s, color=_color(k), label=lab)
         W = sum(_col(r, f"W{j}_J") for j in range(1, 10) if _has(r, f"W{j}_J"))
         if not np.isscalar(W):
             ax.plot(t, W, color="k", ls="--", label="work of the athlete W1 + W2")
-        ax.set_xlabel("time from take-off (s)")
+        ax.set_xlabel(TIME_LABEL)
         ax.set_ylabel("energy (J)")
         ax.legend(frameon=False, ncols=2)
         pole = pole_text(r)
@@ -657,7 +670,7 @@ def animation_gif(run, fps: int = 20, step: float = 0.025, dpi: int = 80,
                 body_ln.set_data(pts[:, 0], _h(pts[:, 1]))
                 trail.set_data(cxs[:i + 1], cys[:i + 1])
                 com_pt.set_data([cxs[i]], [cys[i]])
-                txt.set_text(f"t = {t[i]:.2f} s  (pole support)")
+                txt.set_text(f"t = {t[i] * MS:.0f} ms  (pole support)")
                 writer.grab_frame()
             if flight:
                 pole_ln.set_data([], [])
@@ -670,7 +683,7 @@ def animation_gif(run, fps: int = 20, step: float = 0.025, dpi: int = 80,
                     fys.append(y)
                     trail.set_data(fxs, fys)
                     com_pt.set_data([x], [y])
-                    txt.set_text(f"t = {T + tp * (k + 1) / len(flight):.2f} s  (flight)")
+                    txt.set_text(f"t = {(T + tp * (k + 1) / len(flight)) * MS:.0f} ms  (flight)")
                     writer.grab_frame()
                 txt.set_text(f"peak {num(fys[-1], '.2f')} m at x = {num(fxs[-1], '+.2f')} m")
             for _ in range(hold_frames):

@@ -152,7 +152,8 @@ def envelope_figure(env: Envelope, label: str = "", props=None) -> Figure:
     pk = env.peak("max_bending_moment_Nm")
     if pk["value"] is not None:
         bx.plot(pk["s_m"], pk["value"], "o", ms=4, color=_c(2))
-        bx.annotate(f"{pk['value']:.0f} N m at s = {pk['s_m']:.2f} m, t = {pk['time_s']:.2f} s",
+        bx.annotate(f"{pk['value']:.0f} N m at s = {pk['s_m']:.2f} m, "
+                    f"{pk['time_s'] * 1e3:.0f} ms after take-off",
                     (pk["s_m"], pk["value"]), xytext=(10, 5), textcoords="offset points",
                     fontsize=8)
     bx.set_ylabel("largest bending moment (N m)")

@@ -33,7 +33,7 @@ from vaultopt.reporting.phases import phase_intervals
 from vaultopt.reporting.pole_figures import envelope_section_html
 from vaultopt.reporting.runs import Run, joint_name, run_from_problem
 from vaultopt.reporting.text import (counted, dominant_sense, limits_words, ms, num,
-                                     plant_words, senses, torque_words)
+                                     plant_words, senses, status_words, torque_words)
 from vaultopt.solve.limits_check import RELEASE_BODY_MAX
 from vaultopt.solve.robust import perturbed_profile, scenarios
 from vaultopt.solve.workflows import simulate_problem
@@ -695,7 +695,7 @@ def report_html(run: Run, baselines: list[Run], rob: dict | None, events: list[d
         conv = run.summary.get("converged")
         st = run.summary.get("status", "")
         solver = (f"<br><span class='small'>optimiser: {'converged' if conv else 'NOT converged'}"
-                  f"{' — ' + e(str(st)) if st else ''}</span>")
+                  f"{' — ' + e(status_words(st)) if st else ''}</span>")
         if run.not_converged:
             solver += f"<br><span class='small bad'>{e(run.not_converged)}</span>"
         rb = run.summary.get("robust")

@@ -161,6 +161,30 @@ def counted(n: int, noun: str) -> str:
     return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
+#: the optimiser's statuses (Ipopt's return status, vaultopt's verdicts) in a coach's words
+STATUS_WORDS = {
+    "Solve_Succeeded": "optimal to the solver's tolerance",
+    "Solved_To_Acceptable_Level": "optimal to the solver's looser (acceptable) tolerance",
+    "Infeasible (least-violation vault)": "no vault meets every limit; the closest one found",
+    "Infeasible_Problem_Detected": "the solver found no vault that meets every limit",
+    "Maximum_Iterations_Exceeded": "stopped by the iteration limit",
+    "Maximum_WallTime_Exceeded": "stopped by the time limit",
+    "Maximum_CpuTime_Exceeded": "stopped by the time limit",
+    "Restoration_Failed": "the solver could not get back to the model's equations",
+    "Search_Direction_Becomes_Too_Small": "the solver made no further progress",
+    "Diverging_Iterates": "the solver's iterates diverged",
+    "User_Requested_Stop": "stopped on request",
+}
+
+
+def status_words(status: str) -> str:
+    """An optimiser status as a coach reads it, the solver's own word after it in parentheses:
+    "optimal to the solver's tolerance (solver status: Solve_Succeeded)"."""
+    status = str(status or "")
+    words = STATUS_WORDS.get(status)
+    return f"{words} (solver status: {status})" if words else f"solver status: {status}"
+
+
 def ms(t: float) -> str:
     """A time from take-off as people read it in reports: "871 ms" (t in s)."""
     return f"{num(1e3 * t, '.0f')} ms"
