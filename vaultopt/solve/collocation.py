@@ -271,7 +271,7 @@ class _Structures:
     #: a sweep point at the edge of the valid region uses up to 8 structures (the NLP on
     #: 12, 18, 27 intervals, the feasibility phases on 12, 24, 48, the least-work solve, the
     #: refined mesh's feasibility phase); with 6 the points of the 11 x 8 pole grid rebuilt
-    #: evicted ones (about 15 s of its 588 s, docs/benchmarks.md "The grid, ninth round")
+    #: evicted ones (about 13 s of its 588 s, docs/benchmarks.md "The grid, ninth round")
     SIZE = 12
 
     def __init__(self):

@@ -193,9 +193,9 @@ FINER_ELASTIC_OPTIONS = {"mu_strategy": "monotone", "mu_init": 1e-4}
 #: grid, ninth round"): from the hand-tuned vault on the 56 points B 2600-3200 x L 4.3-5.0 the
 #: monotone phase converges at every point (the adaptive one at 54), in 3871 against 3681
 #: iterations, the same least violation at 45, at the 9 others within 2.2 % (lower at 7, one of
-#: them by 14 %; higher at 2); bench/robustness.py: the same verdict for all 25 problems, 4904 against 5253
-#: iterations, the least violation the same or smaller (speed_8.5 0.35 -> 0.12 on 12
-#: intervals, light 0.22 -> 0.12)
+#: them by 14 %; higher at 2); bench/robustness.py: the same verdict for all 25 problems,
+#: 4904 against 5253 iterations, the least violation the same or smaller (speed_8.5
+#: 0.35 -> 0.12 on 12 intervals, light 0.22 -> 0.12)
 FIRST_ELASTIC_OPTIONS = {"mu_strategy": "monotone", "mu_init": 0.1}
 #: why a verdict's search stopped when it is conclusive (``info["stopped"]``)
 NOT_SHRINKING = "no longer shrinking"
