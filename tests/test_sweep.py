@@ -695,6 +695,10 @@ def test_height_map_and_summary(ref):
     assert a == b                                               # byte-reproducible
     md = rep.summary_md(t, ref)
     assert "**Best pole for this athlete: B = 2600 N m², L = 4.6 m -> 6.580 m**" in md
+    # the release time as people read it (it read "release at 0.930 s")
+    best = t.best()
+    assert f"release at {best['release_time_s'] * 1e3:.0f} ms after take-off" in md
+    assert f"release at {best['release_time_s']:.3f} s" not in md
     # the peak at -0.010 m is where the bar-zone limit holds it, said in words
     assert ("peak at x = -0.010 m (held there by the bar-zone limit, 1 cm inside its end "
             "towards the box)") in md

@@ -26,7 +26,7 @@ from vaultopt.problem.keys import key_label
 from vaultopt.problem.parse import load_problem
 from vaultopt.problem.types import Problem
 from vaultopt.reporting.figures import COLORS, figure_files, new_figure, styled
-from vaultopt.reporting.text import counted
+from vaultopt.reporting.text import counted, ms
 from vaultopt.results.store import dumps_json
 from vaultopt.results.sweep_store import SweepStore
 from vaultopt.solve import sweep as sw
@@ -316,8 +316,7 @@ def summary_md(table, base: Problem, files=()) -> str:
         L.append(f"**Best {_thing(table)} for this athlete: {vals} -> {best['peak_height_m']:.3f} m** "
                  f"(peak CoM height above ground, {_TECH_WORD[best['technique']]}, "
                  f"re-simulated; peak at x = {best['peak_x_m']:+.3f} m{_at_margin(best, base)}, "
-                 f"release at "
-                 f"{best['release_time_s']:.3f} s, work {best['work_fraction']:.1%} of the "
+                 f"release at {ms(best['release_time_s'])} after take-off, work {best['work_fraction']:.1%} of the "
                  f"take-off energy; `{best['result_dir']}`)"
                  + (f": a valid vault that breaks {counted(n_limits_broken(best), 'limit')} of "
                     "the problem (below)." if n_limits_broken(best) else "."))
