@@ -289,10 +289,16 @@ def _extent(runs, margin=0.3, shapes=None, every=0.1):
 VEL_COLOR = "#d62728"
 
 
+#: ms per s: figures show times as people read them (the columns stay in s)
+MS = 1e3
+#: s between the dots on the CoM path of the vault figure
+COM_DOTS_S = 0.02
+
+
 def draw_vault(ax, run, every: float = 0.1, title: str | None = None, vel_scale: float = 0.08,
                shapes: PoleShapes | None = None, norm=None, colorbar: bool = True):
     """Thesis fig. 6.4 on ``ax``: pole shape, stick figure and CoM velocity every ``every`` s
-    (and at release), coloured by time; the CoM path (dots every 0.02 s) and the flight to the
+    (and at release), coloured by time; the CoM path (dots every COM_DOTS_S) and the flight to the
     peak. Velocity arrows: ``vel_scale`` m per m/s."""
     from matplotlib import cm, colors as mcolors
     shapes = shapes or PoleShapes(run)
@@ -312,9 +318,9 @@ def draw_vault(ax, run, every: float = 0.1, title: str | None = None, vel_scale:
         ax.annotate("", xy=(cx + vel_scale * vx, cy + vel_scale * vy), xytext=(cx, cy),
                     arrowprops=dict(arrowstyle="-|>", color=VEL_COLOR, lw=1.1, shrinkA=0,
                                     shrinkB=0, mutation_scale=8), zorder=6)
-    # CoM path: line, dots every 0.02 s
+    # CoM path: line, dots every COM_DOTS_S
     ax.plot(_col(run, "com_x_m"), _h(_col(run, "com_y_m")), color="k", lw=0.8, zorder=5)
-    tt = np.arange(0.0, t[-1] + 1e-9, 0.02)
+    tt = np.arange(0.0, t[-1] + 1e-9, COM_DOTS_S)
     ax.plot(np.interp(tt, t, _col(run, "com_x_m")), _h(np.interp(tt, t, _col(run, "com_y_m"))),
             ".", color="k", ms=2.5, zorder=5)
     if _released(run):
@@ -332,8 +338,6 @@ def draw_vault(ax, run, every: float = 0.1, title: str | None = None, vel_scale:
     ax.set_title(title if title is not None else _label(run))
 
 
-#: ms per s: figures show times as people read them (the columns stay in s)
-MS = 1e3
 #: the time axis of every figure against time
 TIME_LABEL = "time from take-off (ms)"
 
@@ -348,7 +352,8 @@ def _time_colorbar(cb):
 def _legend_note(ax, every, vel_scale=0.08):
     ax.text(0.99, 0.99, f"every {every * MS:.0f} ms and at release: pole, athlete (every "
                         f"segment),\nCoM velocity (red, {vel_scale * 10:.1f} m per 10 m/s); CoM "
-                        "dots every 20 ms;\ndashed: flight to the peak; grey band: bar zone",
+                        f"dots every {COM_DOTS_S * MS:.0f} ms;\ndashed: flight to the peak; "
+                        "grey band: bar zone",
             transform=ax.transAxes, va="top", ha="right", fontsize=6.5, color="0.25")
 
 

@@ -25,6 +25,7 @@ from vaultopt.problem.validate import ProblemError
 from vaultopt.results import store as res_io
 from vaultopt.results.writing import simulation_summary, trajectory_columns
 from vaultopt.reporting.text import counted, limits_words
+from vaultopt.solve.optimise import FLIES_VALID
 from vaultopt.solve.workflows import simulate_problem
 
 if sys.version_info >= (3, 11):
@@ -147,8 +148,7 @@ class Run:
             return ""
         if self.closest_only:
             why = self.not_converged.removeprefix("no valid vault: ")
-            return (f"{why} (the closest vault found, which flies as a valid vault would but "
-                    "misses a limit)")
+            return f"{why} (the closest vault found, which {FLIES_VALID})"
         return str(self.summary.get("outcome_reason") or self.outcome.replace("_", " "))
 
     @property

@@ -204,6 +204,8 @@ NOT_SHRINKING = "no longer shrinking"
 NOT_CLOSER = "no closer than an earlier start"
 #: how a result's message begins when no vault meets every limit (a conclusive verdict)
 PROVEN_WORDS = "no valid vault: no vault meets every limit"
+#: what the closest vault of a failed optimisation does when its re-simulation is a valid vault
+FLIES_VALID = "flies as a valid vault would but misses a limit"
 #: Ipopt statuses that mean a cap stopped the solve (not an answer about the problem)
 CAP_STATUSES = {"Maximum_Iterations_Exceeded": "iterations",
                 "Maximum_WallTime_Exceeded": "time", "Maximum_CpuTime_Exceeded": "time"}

@@ -26,7 +26,7 @@ import time
 from vaultopt.model.pole_catalogue import stiffness_flex
 from vaultopt.problem.parse import problem_from_dict
 from vaultopt.problem.types import Problem
-from vaultopt.solve.optimise import OptimiseResult, conclusive, optimise
+from vaultopt.solve.optimise import FLIES_VALID, OptimiseResult, conclusive, optimise
 
 log = logging.getLogger(__name__)
 
@@ -149,7 +149,7 @@ def suggest_pole(problem: Problem, init=None, progress=None, time_limit=None,
                f"the solve failed ({r.status})")
         flew = r.sim.outcome.replace("_", " ")
         if r.sim.outcome == "valid":   # released and peaked over the zone, a limit missed
-            flew = "it flies as a valid vault would but misses a limit"
+            flew = "it " + FLIES_VALID
         text = (f"no pole within {window} gives a verified valid vault either ({why}; the "
                 f"closest: B {B:.0f} N m², L {L:.2f} m: {flew})")
     out["message"] = r.message
