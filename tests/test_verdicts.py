@@ -296,7 +296,8 @@ def test_a_retry_no_closer_on_the_first_mesh_is_not_refined():
     """``optimise(refine_below=v)`` (a sweep point's retry from another start, v the least
     violation an earlier start reached on the first mesh): a verdict whose first-mesh least
     violation is not below v stops there (``NOT_CLOSER``, said in the message, not as "still
-    shrinking"); one below v goes on to the finer mesh as the plain verdict does."""
+    shrinking"), nor one below v by round-off only (``NOT_CLOSER_RTOL``); one 1 % below v goes
+    on to the finer mesh as the plain verdict does."""
     import vaultopt.solve.optimise as opt
 
     p = reference(limits={"M2_max": 40.0},
@@ -313,6 +314,13 @@ def test_a_retry_no_closer_on_the_first_mesh_is_not_refined():
     closer = optimise(p, diagnose=False, feasibility_first=True, refine_below=1.01 * lv4)
     assert closer.stats["verdict"]["meshes"] == [4, 8]
     assert closer.stats["verdict"]["least_violation"] == v["least_violation"]
+    # the same least violation but for round-off (an earlier start's a few ulps larger, as
+    # measured at the pole grid's border points) is no closer: its refinement would repeat
+    for above in (1e-12, 0.5 * opt.NOT_CLOSER_RTOL):
+        again = optimise(p, diagnose=False, feasibility_first=True,
+                         refine_below=(1.0 + above) * lv4)
+        assert again.stats["verdict"]["meshes"] == [4], (above, again.stats["verdict"])
+        assert again.stats["verdict"]["stopped"] == opt.NOT_CLOSER
 
 
 def test_the_first_feasibility_phase_from_the_hand_tuned_vault_on_a_long_stiff_pole_converges():

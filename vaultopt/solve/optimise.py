@@ -202,6 +202,13 @@ NOT_SHRINKING = "no longer shrinking"
 #: why a verdict's search stopped after its first mesh when an earlier start of the same
 #: problem came closer there (``optimise``'s ``refine_below``; ``info["stopped"]``)
 NOT_CLOSER = "no closer than an earlier start"
+#: a first-mesh least violation within this fraction of an earlier start's is "no closer": the
+#: same least-violation vault, whose refinement would repeat the earlier one's. Measured on the
+#: 11 x 8 pole grid (docs/benchmarks.md, "The grid, eleventh round"): at each of the border
+#: points the later starts reached the earlier start's first-mesh least violation to 13-14
+#: digits (B 2700 N m^2, L 4.8 m: 1.0737727491800888 and ...0577), a round-off smaller, and
+#: so went on to repeat its 24- and 48-interval phases, ending at the same least violations
+NOT_CLOSER_RTOL = 1e-4
 #: how a result's message begins when no vault meets every limit (a conclusive verdict)
 PROVEN_WORDS = "no valid vault: no vault meets every limit"
 #: what the closest vault of a failed optimisation does when its re-simulation is a valid vault
@@ -345,9 +352,9 @@ def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool,
        may find a vault within the work limit ("recovered") or gives the work threshold.
 
     ``refine_below``: the least violation an earlier start of the same problem reached on this
-    first mesh (and refined from). A least violation here no smaller stops the search after
-    the first mesh (``NOT_CLOSER``): this start is no closer to a valid vault, and its
-    refinement would repeat the earlier one's.
+    first mesh (and refined from). A least violation here no smaller (to ``NOT_CLOSER_RTOL``)
+    stops the search after the first mesh (``NOT_CLOSER``): this start is no closer to a valid
+    vault, and its refinement would repeat the earlier one's.
 
     Returns (transcription, solve output, how, info): how is "recovered", "infeasible" (the
     output is the least-violation vault of the finest mesh, mapped onto a transcription of the
@@ -388,7 +395,8 @@ def _verdict(run: _Run, tr: Transcription, first: dict, guess, diagnose: bool,
         if prev is not None and total > SHRINK * prev:
             info["stopped"] = NOT_SHRINKING
             break
-        if prev is None and refine_below is not None and total >= refine_below:
+        if (prev is None and refine_below is not None
+                and total >= refine_below * (1.0 - NOT_CLOSER_RTOL)):
             info["stopped"] = NOT_CLOSER
             break
         if 2 * el.N > o.verdict_max_mesh:
