@@ -224,6 +224,32 @@ def test_mesh_refinement_when_verification_fails():
     assert h[-1]["difference_m"] <= 0.001 and r.stats["verified"]
 
 
+def test_refined_meshes_stop_at_the_looser_acceptable_level(monkeypatch):
+    """The solves on refined meshes get ``optimise.REFINED_OPTIONS`` (Ipopt's acceptable level
+    looser, the constraints still to 1e-6: their optimum creeps, docs/optimisation.md "When a
+    refined mesh's solve stops"), the first mesh Ipopt's own; the refined optimum still holds
+    the NLP's constraints to 1e-6 and verifies."""
+    import vaultopt.solve.optimise as opt
+    from vaultopt.solve import collocation as co
+    seen = []
+    solve = co.Transcription.solve
+
+    def spy(self, w0, **kw):
+        seen.append((self.N, dict(kw.get("options") or {})))
+        return solve(self, w0, **kw)
+    monkeypatch.setattr(co.Transcription, "solve", spy)
+    p = coarse(optimisation={"mesh_intervals": 5, "verify_tolerance": 0.001,
+                             "max_refinements": 4})
+    r = optimise(p)
+    assert len(seen) >= 2 and seen[0][0] == 5, seen
+    assert not set(opt.REFINED_OPTIONS) & set(seen[0][1]), seen[0]
+    for n, o in seen[1:]:
+        assert n > 5 and {k: o.get(k) for k in opt.REFINED_OPTIONS} == opt.REFINED_OPTIONS
+    assert opt.REFINED_OPTIONS["acceptable_constr_viol_tol"] <= 1e-6
+    assert r.converged and r.stats["verified"], r.message
+    assert r.stats["constraint_violation"] <= 1e-6
+
+
 def test_three_segment_athlete_is_data():
     """A further segment and joint torque is data: a three-segment athlete (arms, trunk, legs)
     simulates with a closed energy balance and optimises with the same code."""

@@ -264,7 +264,7 @@ def test_robustness_nominal_is_the_verified_vault():
 
 def test_a_valid_but_not_verified_optimum_says_so(alt):
     """A converged optimum whose re-simulation breaks a limit between the collocation points
-    (solution.json ``verified: false``; reijne2016-spring-free) re-simulates as a valid vault,
+    (solution.json ``verified: false``; reijne2016-spring-free-10.2) re-simulates as a valid vault,
     so its outcome is "valid": the report's verdict, the comparison's words and the export's
     line must still say that it is not verified, with the limit broken (before: "valid vault",
     "optimiser: converged", nothing else)."""

@@ -173,6 +173,21 @@ IPOPT_ORDERING = {"mumps_pivot_order": 6}
 #: (15 in the same iterations, "light" 104 -> 116), the 9 others the same verdicts and closest
 #: vaults in 24 % fewer iterations (5264 -> 4009); docs/benchmarks.md, "The grid, fifth round"
 FIRST_SOLVE_OPTIONS = {"expect_infeasible_problem": "yes"}
+#: Ipopt options of the solves on refined meshes (a converged solution refined to verify):
+#: Ipopt's acceptable level looser, the constraints still to 1e-6: a scaled NLP error of 1e-4,
+#: complementarity 1e-4 and a relative change of the objective of at most 1e-6 for 3
+#: iterations in a row ("Solved_To_Acceptable_Level"; the result is re-simulated and checked at
+#: every instant as any other). On a refined mesh the optimum creeps: B 2300 N m^2, L 4.9 m
+#: (a pole-grid point) took 434 iterations on 27 intervals, the height rising from 6.5237 m at
+#: iteration 75 to 6.5251 m, the barrier going down to 1e-11 and back up to 1e-7; it now stops
+#: at iteration 80, 6.5238 m, verified. Measured (docs/benchmarks.md, "The grid, eleventh
+#: round"): the 4 refined valid points of the 11 x 8 pole grid 1429 -> 962 iterations, their
+#: heights the same or up to 1.4 mm lower; the grid's other solves and bench/robustness.py
+#: unchanged; problems/reijne2016-spring-free.toml, whose 27-interval solve had hit the
+#: iteration cap (its 18-interval optimum not verified), verifies on 41 intervals
+REFINED_OPTIONS = {"acceptable_tol": 1e-4, "acceptable_iter": 3,
+                   "acceptable_constr_viol_tol": 1e-6, "acceptable_compl_inf_tol": 1e-4,
+                   "acceptable_obj_change_tol": 1e-6}
 #: Ipopt options of the feasibility phases on finer meshes, warm started from the coarser
 #: mesh's least-violation vault: the monotone barrier from mu = 1e-4, which keeps Ipopt near
 #: that start (the adaptive barrier took a step of norm 27 from it on B 2800 N m^2, L 4.6 m and
@@ -649,7 +664,7 @@ def optimise(problem: Problem, init=None, progress=None, diagnose=True, time_lim
             w0 = _call(guess_from_trajectory, tr, *guess)
             out = run.solve(tr, w0, "first solve" if attempt == 0 else "refined mesh",
                             share=FIRST_SOLVE_SHARE if attempt == 0 else 1.0,
-                            options=FIRST_SOLVE_OPTIONS if attempt == 0 else None)
+                            options=FIRST_SOLVE_OPTIONS if attempt == 0 else REFINED_OPTIONS)
             # a refinement keeps the label of how the first mesh was solved
             how = "direct" if last is None else last.how
         if not out["success"] and not decided:
