@@ -576,6 +576,23 @@ def test_interrupt_while_drawing_still_writes_sweep_json(ref, tmp_path, monkeypa
     assert not json.loads((early / "sweep.json").read_text())["complete"]
 
 
+def test_local_workers_build_their_nlps_without_the_compiled_cache(monkeypatch):
+    """A local worker has the compiled-NLP disk cache off (``sweep.WORKER_ENV``): it builds each
+    NLP structure once and reuses it, which measured faster on the pole grid than the cache's
+    libraries (docs/benchmarks.md, "The grid, eleventh round"), and starts no compiler beside
+    the sweep; this process's setting is as before afterwards."""
+    from vaultopt.solve import nlp_cache
+    monkeypatch.setenv("VAULTOPT_NLP_CACHE", "1")
+    eng = sw.open_engine(workers=1)
+    try:
+        assert eng.ex.submit(os.getenv, "VAULTOPT_NLP_CACHE").result(timeout=120) == "0"
+        assert eng.ex.submit(nlp_cache.enabled).result(timeout=60) is False
+        assert eng.ex.submit(os.getenv, "OMP_NUM_THREADS").result(timeout=60) == "1"
+    finally:
+        eng.close()
+    assert os.environ["VAULTOPT_NLP_CACHE"] == "1" and nlp_cache.enabled()
+
+
 def test_interrupt_stops_running_points(ref):
     """Closing the local engine on an interrupt terminates a point that is running (a mesh of 40
     intervals: well over 5 s), it does not wait for it."""

@@ -6,7 +6,9 @@ Those four functions depend only on the NLP's structure (``collocation.structure
 number of a problem that may change between runs is an NLP parameter. This module keeps them
 as one shared library per structure, C written by CasADi's ``CodeGenerator`` and compiled with
 gcc, which the next run loads with ``casadi.external`` in milliseconds (and evaluates 2-3x
-faster than CasADi's SX virtual machine; docs/benchmarks.md).
+faster than CasADi's SX virtual machine; docs/benchmarks.md). In a sweep, whose workers build
+each structure once, an Ipopt iteration was no faster at -O1 and slower at -O0, so the sweep's
+workers do not use this cache (``sweep.WORKER_ENV``).
 
 Compiling is slow (the reference NLP, mesh 12: 27 MB of C, gcc -O0 ~70 s CPU and ~3.2 GB of
 memory, then -O1 ~340 s and 4.3 GB; mesh 2: 4 MB, -O0 ~6-14 s), so no run waits for it: a run

@@ -94,9 +94,18 @@ DIP_M = 0.01
 DIP_ROUNDS = 3
 #: how the start label of a point solved again in the second pass ends
 SECOND_PASS = " (second pass)"
-#: environment of local worker processes: one thread each (the cores are the workers)
-WORKER_ENV = {v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
-                               "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")}
+#: environment of local worker processes: one thread each (the cores are the workers), and the
+#: compiled-NLP disk cache (solve/nlp_cache.py) off: a worker builds each NLP structure once
+#: and reuses it for all its points, and the compiled libraries made a sweep slower, not
+#: faster. Measured on the 11 x 8 pole grid (docs/benchmarks.md, "The grid, eleventh round"):
+#: with the cache's libraries (the 12-interval NLPs at -O1, the 24-interval feasibility NLP at
+#: -O0, too large for -O1) 114.7 and 123.3 s, with the 12-interval ones only 103.5 s, with none
+#: 97.2-121.6 s; the -O0 library took 43 ms per Ipopt iteration on 24 intervals against 25 ms
+#: interpreted, and the -O1 ones about the same as interpreted (12.0 against 10.5 ms, the
+#: machine 12 % slower in that run). Nor does a worker start a compiler beside the sweep
+WORKER_ENV = {**{v: "1" for v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
+                                  "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS")},
+              "VAULTOPT_NLP_CACHE": "0"}
 
 #: an outcome of a vault in the words of a sweep row
 OUTCOME_WORDS = {
