@@ -300,6 +300,11 @@ def test_figures_render_and_are_reproducible(chord_curves, bending_curves, refer
         for ax in fig.axes:
             assert "(" in ax.get_ylabel()
     assert "δ/L" in figs[0].axes[1].get_xlabel() and "(rad)" in figs[1].axes[0].get_xlabel()
+    # degrees for the reader on the top axis, the same rotation
+    top = figs[1].axes[0].child_axes[0]
+    assert "(°)" in top.get_xlabel()
+    figure_bytes(figs[1], "png")                                # drawn: the limits set
+    assert top.get_xlim() == pytest.approx(np.degrees(figs[1].axes[0].get_xlim()))
     assert "(m)" in figs[2].axes[1].get_xlabel()
     text = pf.envelope_section_html(reference_vault, figs[2])
     largest = reference_vault.summary["max_bending_moment_Nm"]    # the vault's own number

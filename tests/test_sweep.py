@@ -809,3 +809,46 @@ def test_a_kept_vault_beyond_the_limits_says_so(ref):
     assert "; it also breaks limits of the problem: " in row["missed"]
     assert "positive joint work" in row["missed"]
     assert rep.reason_of(row) == "peak beyond the bar zone"
+
+
+def test_a_point_whose_worker_dies_is_not_computed_and_said_so(ref, capsys):
+    """A worker process killed under a running point (SIGKILL, as the out-of-memory killer does):
+    the point is a row "not computed" with the reason in words, the sweep goes on with new
+    workers, and neither the command's line nor summary.md counts it among the points without
+    a valid vault."""
+    from vaultopt.cli.sweep import _report
+    from vaultopt.reporting.sweep_report import summary_md
+
+    p = set_keys(ref, {"optimisation.mesh_intervals": 6})
+    eng = sw.open_engine(workers=1)
+    submit = eng.submit
+
+    def killing(task):
+        fut = submit(task)
+        if task.idx == (1,):
+            deadline = time.time() + 60
+            while not fut.running() and time.time() < deadline:
+                time.sleep(0.02)
+            for proc in list(eng.ex._processes.values()):
+                os.kill(proc.pid, signal.SIGKILL)
+        return fut
+
+    eng.submit = killing
+    table = sw.run(p, {"pole.stiffness": "2500:2600:3"}, technique="reoptimise", engine=eng,
+                   second_pass=False)
+    rows = {r["pole.stiffness"]: r for r in table.rows}
+    dead = rows[2550.0]
+    assert dead["outcome"] == "error" and sw.WORKER_DIED in dead["missed"], dead["missed"]
+    assert "BrokenProcessPool" not in dead["missed"]
+    assert rows[2500.0]["outcome"] != "error" and rows[2600.0]["outcome"] != "error"
+    n = table.counts()["reoptimised"]
+    assert n["errors"] == 1
+    _report(table, p, "DIR")
+    line = capsys.readouterr().out.splitlines()[0]
+    assert f"{n['infeasible'] - 1} without one" in line and "1 not computed" in line, line
+    assert "rerun into the same --out to compute it" in line
+    md = summary_md(table, p)
+    assert "## Points not computed" in md and sw.WORKER_DIED in md
+    without = md.split("## Points without a valid vault")[-1] if "without a valid" in md else ""
+    assert "2550" not in without
+    assert re.search(r"\| re-optimised \| 3 \| \d \| \d \| [^|]* \| 1 \|", md), md

@@ -144,9 +144,14 @@ def cmd_sweep(a) -> int:
 def _report(table, prob, out):
     c = table.counts()
     for t, n in c.items():
+        # a point whose computation failed is not a point without a valid vault: said apart
+        err = n["errors"]
         print(f"{t}: {n['points']} points, {n['feasible']} valid "
               f"vault{'' if n['feasible'] == 1 else 's'}, "
-              f"{n['infeasible']} without one (infeasible, or not proven: sweep.csv)")
+              f"{n['infeasible'] - err} without one (infeasible, or not proven: sweep.csv)"
+              + (f", {err} not computed (the computation failed: sweep.csv; rerun into the "
+                 "same --out to compute "
+                 + ("it" if err == 1 else "them") + ")" if err else ""))
     best = table.best()
     if best is None:
         print("no point gives a valid vault")

@@ -115,6 +115,9 @@ def bending_stiffness_figure(curves: Curves) -> Figure:
     ax.legend([h[j] for j in order], [lab[j] for j in order], frameon=False,
               loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_xlim(left=0.0)
+    # the thesis's axis is in rad; degrees on top for the reader
+    top = ax.secondary_xaxis("top", functions=(np.degrees, np.radians))
+    top.set_xlabel("top rotation θ (°)")
     return fig
 
 

@@ -351,20 +351,24 @@ def summary_md(table, base: Problem, files=()) -> str:
                             f"({same['peak_height_m'] - kb['peak_height_m']:+.3f} m)"
                             if same is not None else "") + ".")
     L.append("")
-    L.append("| technique | points | valid vault | no valid vault | reasons |")
-    L.append("|---|---:|---:|---:|---|")
+    n_failed = sum(r["outcome"] == "error" for r in table.rows)
+    L.append("| technique | points | valid vault | no valid vault | reasons |"
+             + (" not computed |" if n_failed else ""))
+    L.append("|---|---:|---:|---:|---|" + ("---:|" if n_failed else ""))
     for t in table.techniques:
         rows = table.of(t)
         if not rows:
             continue
         why = {}
+        err = sum(r["outcome"] == "error" for r in rows)
         for r in rows:
-            w = reason_of(r)
+            w = reason_of(r) if r["outcome"] != "error" else ""
             if w:
                 why[w] = why.get(w, 0) + 1
         L.append(f"| {_TECH_WORD[t]} | {len(rows)} | {sum(sw.feasible(r) for r in rows)} | "
-                 f"{sum(not sw.feasible(r) for r in rows)} | "
-                 + ("; ".join(f"{n} {w}" for w, n in why.items()) or "–") + " |")
+                 f"{sum(not sw.feasible(r) for r in rows) - err} | "
+                 + ("; ".join(f"{n} {w}" for w, n in why.items()) or "–") + " |"
+                 + (f" {err} |" if n_failed else ""))
     vi = varied_axes(table)
     if len(vi) == 1:
         key = table.axes[vi[0]].key
@@ -402,7 +406,17 @@ def summary_md(table, base: Problem, files=()) -> str:
         for r in beyond:
             L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
                      f"({_TECH_WORD[r['technique']]}): {r['missed'][len(sw.BREAKS_LIMITS):]}")
-    bad = [r for r in table.rows if not sw.feasible(r)]
+    failed = [r for r in table.rows if r["outcome"] == "error"]
+    bad = [r for r in table.rows if not sw.feasible(r) and r["outcome"] != "error"]
+    if failed:
+        # not computed: nothing is known of these points' vaults
+        L += ["", "## Points not computed", "",
+              "The computation of these points failed, so nothing is known of their vaults; "
+              "running the same sweep into the same directory again computes them (the "
+              "finished points are kept):", ""]
+        for r in failed:
+            L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
+                     f"({_TECH_WORD[r['technique']]}): {r['missed'] or r['status']}")
     if bad:
         L += ["", "## Points without a valid vault", "",
               "Kept: the problem's own torques, re-simulated, give no valid vault. Re-optimised: the "

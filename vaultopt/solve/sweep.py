@@ -119,6 +119,20 @@ OUTCOME_WORDS = {
 }
 
 
+#: why a point's computation failed when its worker process ended under it (a signal, the
+#: out-of-memory killer): what happened, and that a rerun computes it
+WORKER_DIED = ("its worker process ended abruptly (killed, or out of memory); rerun into the "
+               "same directory to compute the point")
+
+
+def failure_words(exc: BaseException) -> str:
+    """Why a point's computation failed, for its row's ``missed`` (after "the computation
+    failed: "): a worker that died in words, any other exception as ``Type: message``."""
+    if isinstance(exc, BrokenProcessPool):
+        return WORKER_DIED
+    return f"{type(exc).__name__}: {exc}"
+
+
 class SweepError(ValueError):
     """A sweep that cannot be set up (a bad --vary, an unknown technique); one line."""
 
@@ -408,7 +422,7 @@ def _work(task: Task) -> PointResult:
     except Exception as exc:  # a failed point is a row, not a crash of the sweep
         log.exception("sweep point failed")
         return PointResult(task.technique, task.idx, None, time.perf_counter() - t0,
-                           error=f"{type(exc).__name__}: {exc}")
+                           error=failure_words(exc))
 
 
 def _init_worker():
@@ -830,7 +844,7 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
                     pr = fut.result()
                 except Exception as exc:   # a worker died, the cluster went away ...
                     pr = PointResult(t, idx, None, math.nan,
-                                     error=f"{type(exc).__name__}: {exc}")
+                                     error=failure_words(exc))
                 row = make_row(grid, pr, problems[idx])
                 if on_result is not None:
                     row = on_result(pr, problems[idx], row) or row
@@ -907,7 +921,7 @@ def _second_pass(grid, rows, problems, eng, init_of, inits, on_result, progress,
                     pr = fut.result()
                 except Exception as exc:   # the point keeps its optimum
                     pr = PointResult("reoptimised", idx, None, math.nan,
-                                     error=f"{type(exc).__name__}: {exc}")
+                                     error=failure_words(exc))
                 old = rows[("reoptimised", idx)]
                 wall = pr.wall_s if math.isfinite(pr.wall_s) else 0.0
                 new = make_row(grid, pr, problems[idx]) if pr.result is not None else None
