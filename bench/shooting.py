@@ -143,7 +143,6 @@ class Shooting:
         lim = self.lim
         T, U = self.split(v)
         if not r.released:
-            n = self.n_g if self.n_g is not None else 1
             return float("nan"), None, r
         c = r.columns
         t = c["time_s"]
