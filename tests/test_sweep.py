@@ -649,7 +649,9 @@ def _fake_table():
                              "peak_x_m": -0.01, "release_time_s": 0.9, "work_fraction": 0.2,
                              "min_chord_ratio": 0.55, "max_bending_moment_Nm": 2600.0,
                              "status": "Solve_Succeeded", "missed": "" if good else
-                             "throws the athlete back: at release the CoM moves back",
+                             "throws the athlete back: at release the CoM moves back"
+                             + ("; no valid vault: no vault meets every limit (...)"
+                                if tech == "reoptimised" else ""),
                              "wall_s": 1.0, "result_dir": f"points/{tech}/{i}_{j}",
                              "start": "", "attempts": 1, "iterations": 10})
     return sw.SweepTable(axes=axes, rows=sw.sort_rows(sw.Grid(axes), rows))
@@ -750,11 +752,18 @@ def test_reason_of_a_conclusive_verdict_names_the_limit_its_closest_vault_misses
     capped = dict(base, missed=(
         "no valid vault: stopped by the time limit of 60 s before a verdict (x); the solver's "
         "last iterate (not a solution of the model's equations either) misses; work 30 % > 20 %"))
-    assert rep.reason_of(capped) == "no valid vault"
+    assert rep.reason_of(capped) == "no valid vault (not proven)"
     open_ = dict(base, missed="no valid vault found, not proven infeasible: least violation ...")
     assert rep.reason_of(open_) == "no valid vault found, not proven infeasible"
     back = dict(base, outcome="thrown_back", missed="throws the athlete back; " + proven["missed"])
     assert rep.reason_of(back) == "throws the athlete back"
+    # the outcome of a closest vault whose search was not conclusive is not a settled reason
+    # (B 2700 N m², L 4.5 m of the pole map: still shrinking on 48 intervals)
+    short = dict(base, outcome="peak_outside_bar_zone", missed=(
+        "peak short of the bar zone; " + open_["missed"]))
+    assert rep.reason_of(short) == "peak short of the bar zone (not proven)"
+    assert rep.reason_of(dict(short, technique="kept", missed="peak short of the bar zone: x")) \
+        == "peak short of the bar zone"          # a simulated vault: its outcome is a fact
 
 
 def test_summary_gives_each_step_not_a_line_through_a_peak(ref):
@@ -786,7 +795,7 @@ def test_summary_gives_each_step_not_a_line_through_a_peak(ref):
     assert "The best point lies on the edge of the grid in B: the optimum may lie beyond it" in md
 
 
-def test_a_kept_vault_beyond_the_limits_says_so(ref):
+def test_a_kept_vault_beyond_the_limits_says_so(ref, capsys):
     """The problem's own (hand-tuned) torques give a valid vault at the reference point, but
     break four limits of the problem: the kept row says so in ``missed`` (it was empty: "valid"
     read as a vault within the athlete's limits), and the summary lists it."""
@@ -802,6 +811,11 @@ def test_a_kept_vault_beyond_the_limits_says_so(ref):
     ax = rep.height_figure(t, ref).axes[0]       # and the figure rings it, with a legend entry
     labels = [x.get_text() for x in ax.get_legend().get_texts()]
     assert "valid vault, breaks limits of the problem (summary.md)" in labels
+    from vaultopt.cli.sweep import _report
+    _report(t, ref, "DIR")                       # the command's line counts it apart
+    line = capsys.readouterr().out.splitlines()[0]
+    assert line.startswith("kept: 2 points, 1 valid vault (it breaks limits of the problem: "
+                           "summary.md), 1 without one"), line
     # a kept vault that is not valid names the limits it breaks too (B 2222: 35 % work)
     t = vaultopt.sweep(ref, vary={"pole.stiffness": [2222.0]}, technique="kept", workers=0)
     (row,) = t.rows
@@ -852,3 +866,26 @@ def test_a_point_whose_worker_dies_is_not_computed_and_said_so(ref, capsys):
     without = md.split("## Points without a valid vault")[-1] if "without a valid" in md else ""
     assert "2550" not in without
     assert re.search(r"\| re-optimised \| 3 \| \d \| \d \| [^|]* \| 1 \|", md), md
+
+
+def test_an_unguarded_script_stops_with_the_reason_and_no_rows(tmp_path):
+    """A script calling vaultopt.sweep with worker processes but without the ``__main__``
+    guard: every worker's import of the script stops at the call (UNGUARDED), and the sweep
+    stops with a SweepError that says why (NO_POINT_FINISHED), writing no row -- before, it
+    wrote every point as killed by a signal and a headline "no point gives a valid vault"."""
+    script = tmp_path / "unguarded.py"
+    out = tmp_path / "out"
+    script.write_text(
+        "import vaultopt\n"
+        f"vaultopt.sweep({str(REF)!r}, vary={{'pole.stiffness': '2500:2600:2'}}, "
+        f"technique='reoptimise', workers=1, out={str(out)!r})\n")
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                       cwd=tmp_path, timeout=180)
+    assert r.returncode == 1
+    assert sw.UNGUARDED in r.stderr                              # what the worker said
+    last = r.stderr.strip().splitlines()[-1]
+    assert last == f"vaultopt.solve.sweep.SweepError: {sw.NO_POINT_FINISHED}", last
+    assert "if __name__ == \"__main__\":" in sw.NO_POINT_FINISHED
+    assert (out / "sweep.csv").read_text().strip().count("\n") == 0     # the header only
+    assert not json.loads((out / "sweep.json").read_text())["complete"]
+    assert not (out / "summary.md").exists()

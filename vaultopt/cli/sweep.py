@@ -146,8 +146,14 @@ def _report(table, prob, out):
     for t, n in c.items():
         # a point whose computation failed is not a point without a valid vault: said apart
         err = n["errors"]
+        # a valid kept vault may break limits of the problem (its torques are the athlete's,
+        # not optimised within them): said in the count
+        beyond = sum(n_limits_broken(r) > 0 for r in table.of(t))
         print(f"{t}: {n['points']} points, {n['feasible']} valid "
-              f"vault{'' if n['feasible'] == 1 else 's'}, "
+              f"vault{'' if n['feasible'] == 1 else 's'}"
+              + ((" (it breaks limits of the problem: summary.md)" if n["feasible"] == 1 else
+                  f" ({beyond} of them break limits of the problem: summary.md)")
+                 if beyond else "") + ", "
               f"{n['infeasible'] - err} without one (infeasible, or not proven: sweep.csv)"
               + (f", {err} not computed (the computation failed: sweep.csv; rerun into the "
                  "same --out to compute "

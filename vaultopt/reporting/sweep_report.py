@@ -35,6 +35,9 @@ from vaultopt.solve.optimise import PROVEN_WORDS, SHRINK
 
 #: within this of the best height (m), a point is "within 5 cm of the best"
 NEAR_BEST_M = 0.05
+#: the height map's colours span at least this (m) below the best height (a grid whose
+#: heights differ by 2 cm showed them as the whole colour range, dark against bright)
+MAP_MIN_SPAN_M = 0.10
 #: markers and hatches of the reasons of infeasible points, in order of first appearance
 MARKERS = ["X", "v", "^", "D", "P", "s", "<", ">"]
 HATCHES = ["///", "\\\\\\", "xxx", "...", "---", "|||", "+++", "ooo"]
@@ -44,6 +47,8 @@ TECH_STYLE = {"reoptimised": dict(color=COLORS[0], ls="-", marker="o", label="re
 
 
 _TECH_WORD = {"reoptimised": "re-optimised", "kept": "kept"}
+#: the mark of a re-optimised point's reason without a conclusive verdict (``reason_of``)
+NOT_PROVEN = "not proven"
 
 
 def reason_of(row) -> str:
@@ -68,7 +73,13 @@ def reason_of(row) -> str:
         limit = re.split(r" [-+]?\d", first, maxsplit=1)[0].strip()
         if limit:
             return f"the closest vault misses: {limit}"
-    return words or row["outcome"]
+    words = words or row["outcome"]
+    if (row.get("technique") == "reoptimised" and PROVEN_WORDS not in missed
+            and NOT_PROVEN not in words):
+        # no conclusive verdict (still shrinking at the finest mesh, stopped by a limit): the
+        # reason of the closest vault found, not a settled one
+        words += f" ({NOT_PROVEN})"
+    return words
 
 
 #: where the closest vault's missed limits start in a re-optimised row's ``missed``
@@ -216,29 +227,35 @@ def height_map_figure(table, base: Problem | None = None):
                 grid[vb.index(r[kb]), va.index(r[ka])] = r["peak_height_m"]
         H[t] = grid
     allh = np.concatenate([g[np.isfinite(g)] for g in H.values()] + [np.array([])])
-    vmin, vmax = (float(allh.min()), float(allh.max())) if allh.size else (0.0, 1.0)
-    if vmax - vmin < 1e-3:
-        vmin, vmax = vmin - 0.01, vmax + 0.01
+    vmax = float(allh.max()) if allh.size else 1.0
+    # the colours span at least MAP_MIN_SPAN_M below the best: heights a few cm apart do not
+    # look like the whole range of the map
+    vmin = min(float(allh.min()), vmax - MAP_MIN_SPAN_M) if allh.size else 0.0
     ea, eb = _cells(va), _cells(vb)
     mesh = None
+    contours = False
     best = table.best()
     for ax, t in zip(axes, techs):
         g = np.ma.masked_invalid(H[t])
-        mesh = ax.pcolormesh(ea, eb, g, cmap="viridis", vmin=vmin, vmax=vmax, shading="flat")
+        mesh = ax.pcolormesh(ea, eb, g, cmap="viridis", vmin=vmin, vmax=vmax, shading="flat",
+                             edgecolors="w", linewidth=0.4)
         if np.isfinite(H[t]).sum() >= 4 and min(len(va), len(vb)) >= 2:
-            levels = np.arange(math.floor(vmin * 20) / 20, vmax + 1e-9, 0.05)
-            if len(levels) >= 2:
+            fin = H[t][np.isfinite(H[t])]
+            levels = np.arange(math.ceil(fin.min() * 20) / 20, fin.max() + 1e-9, 0.05)
+            if len(levels):
                 cs = ax.contour(va, vb, g, levels=levels, colors="w", linewidths=0.8)
                 ax.clabel(cs, fmt="%.2f", fontsize=7)
+                contours = True
         for r in table.of(t):
             why = reason_of(r)
             if not why:
                 continue
             i, j = va.index(r[ka]), vb.index(r[kb])
             k = reasons.index(why)
-            ax.add_patch(Rectangle((ea[i], eb[j]), ea[i + 1] - ea[i], eb[j + 1] - eb[j],
-                                   facecolor="0.85", edgecolor="0.35",
+            cell = ((ea[i], eb[j]), ea[i + 1] - ea[i], eb[j + 1] - eb[j])
+            ax.add_patch(Rectangle(*cell, facecolor="0.85", edgecolor="0.35",
                                    hatch=HATCHES[k % len(HATCHES)], lw=0.0))
+            ax.add_patch(Rectangle(*cell, fill=False, edgecolor="w", lw=0.8))   # its border
         gx, gy = np.meshgrid(va, vb)
         ax.plot(gx.ravel(), gy.ravel(), ls="none", marker=".", ms=2.5, color="k", alpha=0.6)
         if best is not None and t == best["technique"]:
@@ -250,7 +267,7 @@ def height_map_figure(table, base: Problem | None = None):
         ax.set_ylabel(_axis_title(kb, base))
         ax.set_title(TECH_STYLE[t]["label"])
         ax.grid(False)
-    fig.colorbar(mesh, ax=list(axes), label="peak CoM height above ground (m)")
+    fig.colorbar(mesh, ax=list(axes), label="peak CoM height above ground (m)", format="%.2f")
     handles = [Patch(facecolor="0.85", edgecolor="0.35", hatch=HATCHES[k % len(HATCHES)],
                      label=why) for k, why in enumerate(reasons)]
     if best is not None:
@@ -261,7 +278,8 @@ def height_map_figure(table, base: Problem | None = None):
                    ncols=min(2 if len(techs) == 1 else 3, len(handles)),
                    title="shaded: not a valid vault, because" if reasons else None,
                    title_fontsize=8)
-    fig.suptitle("Peak CoM height over the grid (white contours every 5 cm)")
+    fig.suptitle("Peak CoM height over the grid"
+                 + (" (white contours every 5 cm)" if contours else ""))
     return fig
 
 
@@ -308,9 +326,13 @@ def summary_md(table, base: Problem, files=()) -> str:
              + ("" if table.complete else " — **stopped before every point was done**"))
     L.append("")
     best = table.best()
-    if best is None:
-        L.append(f"**No feasible point**: no point gives a valid vault "
-                 f"({', '.join(techs[t].split(' (')[0] for t in table.techniques)}).")
+    n_err = sum(r["outcome"] == "error" for r in table.rows)
+    if best is None and n_err == len(table.rows):
+        L.append("**No point was computed**: the computation failed at every point (below).")
+    elif best is None:
+        L.append(f"**No feasible point**: no {'computed ' if n_err else ''}point gives a valid "
+                 f"vault ({', '.join(techs[t].split(' (')[0] for t in table.techniques)})"
+                 + (f"; {n_err} not computed (below)" if n_err else "") + ".")
     else:
         vals = ", ".join(_value_text(k, best[k], base) for k in keys)
         L.append(f"**Best {_thing(table)} for this athlete: {vals} -> {best['peak_height_m']:.3f} m** "

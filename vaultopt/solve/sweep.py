@@ -125,6 +125,28 @@ WORKER_DIED = ("its worker process ended abruptly (killed, or out of memory); re
                "same directory to compute the point")
 
 
+#: why a sweep stops when its worker processes die before any point finished: most often a
+#: script whose call of vaultopt.sweep is not guarded (each worker process imports the script
+#: again: multiprocessing, "Safe importing of main module"), else the processes were killed
+NO_POINT_FINISHED = (
+    "the worker processes ended before any point finished: a script that calls vaultopt.sweep "
+    "with worker processes must guard the call with `if __name__ == \"__main__\":` (each "
+    "worker imports the script again), or else they were killed (out of memory?); no point was "
+    "computed")
+#: what a worker process importing an unguarded script says instead of sweeping again
+UNGUARDED = (
+    "vaultopt.sweep was called while a worker process was importing the script: guard the "
+    "script's call with `if __name__ == \"__main__\":` (docs/sweeps.md)")
+
+
+def _check_not_in_a_worker_import():
+    """Raise ``SweepError(UNGUARDED)`` in a worker process that is still starting, importing
+    the user's script (multiprocessing's own test, ``current_process()._inheriting``, as in
+    ``multiprocessing.spawn``): an unguarded call would start a sweep of its own there."""
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        raise SweepError(UNGUARDED)
+
+
 def failure_words(exc: BaseException) -> str:
     """Why a point's computation failed, for its row's ``missed`` (after "the computation
     failed: "): a worker that died in words, any other exception as ``Type: message``."""
@@ -717,6 +739,7 @@ def open_engine(workers: int | None = None, scheduler=None):
     """The engine that runs the points: a Dask client (``scheduler``), local processes
     (``workers``, default the cores) or this process (``workers=0``). Connecting to a
     scheduler happens here, so a wrong address fails before anything is written."""
+    _check_not_in_a_worker_import()
     if scheduler is not None:
         return _Dask(scheduler)
     n = default_workers() if workers is None else int(workers)
@@ -820,6 +843,7 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
              f"points, {', '.join(techs)}: {len(todo)} to do, {len(finished)} done")
     pending = {}
     ok = False
+    computed = False     # a point's computation came back from the engine in this run
     eng = engine
     try:
         if eng is None:
@@ -842,7 +866,12 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
                 t, idx = pending.pop(fut)
                 try:
                     pr = fut.result()
-                except Exception as exc:   # a worker died, the cluster went away ...
+                    computed = True
+                except BrokenProcessPool:
+                    if not computed:    # no worker ever finished a point: say why, stop
+                        raise SweepError(NO_POINT_FINISHED) from None
+                    pr = PointResult(t, idx, None, math.nan, error=WORKER_DIED)
+                except Exception as exc:   # the cluster went away ...
                     pr = PointResult(t, idx, None, math.nan,
                                      error=failure_words(exc))
                 row = make_row(grid, pr, problems[idx])
