@@ -497,3 +497,17 @@ def test_the_closest_vault_of_an_optimiser_that_found_none_is_not_called_valid()
     # a converged, verified optimum is unchanged
     opt = rn.load_run(ROOT / "results" / "reijne2016", label="optimal")
     assert opt.valid and opt.not_converged is None and opt.decathlon_points == 1425
+
+
+def test_readable_units_of_the_solvers_si_words():
+    """summary.md gives a sweep row's SI words (rad, rad/s, t in s) in degrees and ms, a value
+    and its limit with the digits that show their difference, and leaves other units alone."""
+    from vaultopt.reporting.text import readable_units as r
+    assert r("body angle at release (inverted) 1.961 rad < 2.4 rad at t = 0.904 s") == \
+        "body angle at release (inverted) 112° < 138° at 904 ms"
+    assert r("wrist angular velocity -18.6 rad/s below the limit -10 rad/s at t = 0.831 s") == \
+        "wrist angular velocity -1066°/s below the limit -573°/s at 831 ms"
+    assert r("2.399 rad < 2.4 rad") == "137.453° < 137.51°"      # the difference still shows
+    assert r("peak position 0.007551 m > -0.01 m; B 2276.3 N m/rad") == \
+        "peak position 0.007551 m > -0.01 m; B 2276.3 N m/rad"
+    assert r("the flight from the release at t = 0.831 s)") == "the flight from the release at 831 ms)"

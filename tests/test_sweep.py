@@ -105,6 +105,9 @@ def test_parse_vary():
     assert a.key == "pole.stiffness" and a.values == (2400.0, 2525.0, 2650.0)
     assert sw.parse_vary("takeoff.vx=-9,-8.5").values == (-9.0, -8.5)
     assert sw.parse_vary("pole.length=4.5:4.5:1").values == (4.5,)
+    # in increasing order: a descending range is the same grid (it was another sweep directory)
+    assert sw.parse_vary("pole.stiffness=2650:2400:3").values == a.values
+    assert sw.parse_vary("takeoff.vx=-8.5,-9").values == (-9.0, -8.5)
     for bad, frag in [("pole.stiffness", "expected KEY=START:STOP:N"),
                       ("pole.stiffness=1:2", "expected START:STOP:N"),
                       ("pole.stiffness=1:2:x", "N must be a whole number"),
@@ -159,7 +162,7 @@ def test_infeasible_points_are_rows_with_reasons(ref):
     base = set_keys(ref, {"optimisation.max_refinements": 0})
     # the walk starts from the value nearest the problem's own (max_iter 500, the default)
     t = sw.run(base, {"optimisation.max_iter": [500, 1]}, technique="reoptimise", workers=0)
-    good, bad = t.rows
+    bad, good = t.rows                          # the values in increasing order
     assert good["converged"] and good["verified"] and good["start"] == sw.OWN_GUESS
     assert bad["converged"] is False and bad["attempts"] == 2       # neighbour, own guess
     assert bad["missed"].startswith("no valid vault")
@@ -702,8 +705,14 @@ def test_height_figure_joins_no_reoptimised_point_without_a_valid_vault(ref):
     marked = [ln for ln in ax.get_lines() if len(ln.get_ydata()) == 1
               and np.isclose(ln.get_ydata()[0], closest)]
     assert marked                                                     # but it is marked
-    labels = [h.get_text() for h in ax.get_legend().get_texts()]
+    (leg,) = ax.figure.legends
+    labels = [h.get_text() for h in leg.get_texts()]
     assert any("closest vault found" in x for x in labels)
+    # below the axes, not over points near the grid's ends (it was inside, "best" placed)
+    fig = ax.figure
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    assert leg.get_window_extent(r).y1 <= ax.get_tightbbox(r).y0 + 1.0
 
 
 def test_height_map_and_summary(ref):
@@ -722,6 +731,8 @@ def test_height_map_and_summary(ref):
     assert ("peak at x = -0.010 m (held there by the bar-zone limit, 1 cm inside its end "
             "towards the box)") in md
     assert "B = 2600 only, L in [4.4, 4.6]" in md
+    assert ("The range reaches the edge of the grid in L (at 4.4 and 4.6): points beyond it "
+            "may be within 5 cm too.") in md
     assert "| kept | 6 | 1 | 5 | 5 throws the athlete back |" in md
     assert "| re-optimised | 6 | 4 | 2 | 2 throws the athlete back |" in md
     # the points without a valid vault, each reason in full (it was cut at 300 characters,
@@ -809,7 +820,7 @@ def test_a_kept_vault_beyond_the_limits_says_so(ref, capsys):
     assert "| -8.7 | 6.472 | kept: valid, breaks limits (below) |" in md
     assert "a valid vault that breaks 4 limits of the problem (below)." in md   # the best
     ax = rep.height_figure(t, ref).axes[0]       # and the figure rings it, with a legend entry
-    labels = [x.get_text() for x in ax.get_legend().get_texts()]
+    labels = [x.get_text() for x in ax.figure.legends[0].get_texts()]
     assert "valid vault, breaks limits of the problem (summary.md)" in labels
     from vaultopt.cli.sweep import _report
     _report(t, ref, "DIR")                       # the command's line counts it apart
@@ -889,3 +900,27 @@ def test_an_unguarded_script_stops_with_the_reason_and_no_rows(tmp_path):
     assert (out / "sweep.csv").read_text().strip().count("\n") == 0     # the header only
     assert not json.loads((out / "sweep.json").read_text())["complete"]
     assert not (out / "summary.md").exists()
+
+
+def test_technique_names_and_one_line_cli_errors():
+    """"reoptimised" (the row value) also names the choice; any other name is a SweepError that
+    names the choices, without a CLI flag in the API's words, and a table asked for an unknown
+    technique says so instead of returning no rows. The CLI's argparse errors are one line."""
+    assert sw.techniques_of("reoptimised") == sw.techniques_of("reoptimise") == ("reoptimised",)
+    assert sw.techniques_of("both") == ("reoptimised", "kept")
+    with pytest.raises(sw.SweepError, match=r"^technique: must be one of reoptimise, kept, "
+                                            r"both \(got 'bogus'\)"):
+        sw.techniques_of("bogus")
+    t = _fake_table()
+    assert t.of("reoptimise") == t.of("reoptimised") and len(t.of("kept")) == 6
+    with pytest.raises(sw.SweepError, match="must be one of reoptimised, kept"):
+        t.of("bogus")
+    r = cli("sweep", REF, "--vary", "pole.stiffness=2400:2500:2", "--technique", "bogus")
+    assert r.returncode == 2 and r.stdout == ""
+    assert r.stderr.splitlines() == [
+        "vaultopt sweep: error: argument --technique: invalid choice: 'bogus' (choose from "
+        "'reoptimise', 'kept', 'both') (vaultopt sweep -h lists the options)"], r.stderr
+    from vaultopt.cli import build_parser
+    a = build_parser("sweep").parse_args(["sweep", str(REF), "--vary", "pole.stiffness=1:2:2",
+                                          "--technique", "reoptimised"])
+    assert a.technique == "reoptimise"

@@ -46,18 +46,27 @@ def command_module(command: str):
     return importlib.import_module(f"vaultopt.cli.{COMMANDS[command]}")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's parser whose errors are one line, as vaultopt's own ("vaultopt sweep: error:
+    argument --technique: invalid choice: ...", and where to find the options), not the usage
+    block first; exit status 2."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} ({self.prog} -h lists the options)\n")
+
+
 def build_parser(command: str | None = None,
                  version_only: bool = False) -> argparse.ArgumentParser:
     """The argument parser: of ``command`` only when it is one of ``COMMANDS`` (only its module
     imported), of none for ``vaultopt --version`` (``version_only``: 0.9 s -> 0.2 s, no
     matplotlib), else of every command (``vaultopt --help``, a mistyped command)."""
-    p = argparse.ArgumentParser(
+    p = _Parser(
         prog="vaultopt", description="Pole-vault technique optimisation: elastica pole, "
         "two-segment athlete, direct collocation (CasADi/Ipopt).",
         epilog="example:\n  vaultopt optimise problems/reijne2016.toml",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"vaultopt {__version__}")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     names = ([command] if command in COMMANDS else
              [] if command is None and version_only else list(COMMANDS))

@@ -11,11 +11,12 @@ from vaultopt._interrupt import Interrupted, handle_signals
 from vaultopt.cli.errors import UserError
 from vaultopt.problem.keys import set_keys
 from vaultopt.problem.parse import load_problem
-from vaultopt.reporting.sweep_report import n_limits_broken, near_best, reason_of, sweep_to_dir
+from vaultopt.reporting.sweep_report import (n_limits_broken, near_best, range_edges, reason_of,
+                                             sweep_to_dir)
 from vaultopt.reporting.text import counted
 from vaultopt.results.sweep_store import finished_points
-from vaultopt.solve.sweep import (TECHNIQUE_CHOICES, SweepError, default_workers, feasible,
-                                  parse_vary)
+from vaultopt.solve.sweep import (TECHNIQUE_ALIASES, TECHNIQUE_CHOICES, SweepError,
+                                  default_workers, feasible, parse_vary)
 
 EXAMPLE = ("examples:\n"
            "  vaultopt sweep problems/reijne2016.toml --vary pole.stiffness=2400:2650:3\n"
@@ -37,6 +38,7 @@ def register(add):
     s.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                    help="set a numeric key for the whole sweep (e.g. optimisation.max_iter=200)")
     s.add_argument("--technique", choices=list(TECHNIQUE_CHOICES), default="both",
+                   type=lambda x: TECHNIQUE_ALIASES.get(x, x),
                    help="reoptimise: every point its own optimal torques; kept: the problem's "
                         "own torques re-simulated; both (default)")
     s.add_argument("--workers", type=int, metavar="N", default=None,
@@ -169,7 +171,10 @@ def _report(table, prob, out):
               + (f", a valid vault that breaks {counted(nb, 'limit')} of the problem "
                  "(summary.md)" if nb else ""))
         _, ranges = near_best(table)
+        at = range_edges(table, ranges)
         print("within 5 cm of the best: " + ", ".join(
             f"{k} = {lo:g} only" if lo == hi else f"{k} in [{lo:g}, {hi:g}]"
-            for k, (lo, hi) in ranges.items()))
+            for k, (lo, hi) in ranges.items())
+            + (" (reaching the grid's edge at " + ", ".join(f"{k} = {v:g}" for k, v in at)
+               + ": it may go on beyond)" if at else ""))
     print(f"wrote {out}/ (sweep.csv, sweep.json, summary.md, figures/, points/)")

@@ -26,7 +26,7 @@ from vaultopt.problem.keys import key_label
 from vaultopt.problem.parse import load_problem
 from vaultopt.problem.types import Problem
 from vaultopt.reporting.figures import COLORS, figure_files, new_figure, styled
-from vaultopt.reporting.text import counted, ms
+from vaultopt.reporting.text import counted, ms, readable_units
 from vaultopt.results.store import dumps_json
 from vaultopt.results.sweep_store import SweepStore
 from vaultopt.solve import sweep as sw
@@ -134,7 +134,7 @@ def height_figure(table, base: Problem | None = None):
     could reach there."""
     (ax_i,) = varied_axes(table)
     key = table.axes[ax_i].key
-    fig = new_figure(6.5, 4.2)
+    fig = new_figure(6.5, 5.4)
     ax = fig.subplots()
     reasons = _reasons(table)
     handles = []
@@ -183,8 +183,10 @@ def height_figure(table, base: Problem | None = None):
         handles.append(Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec="0.3",
                               label="valid vault, breaks limits of the problem (summary.md)"))
     if closest:
-        handles.append(Line2D([], [], ls="none", label="open marker, re-optimised: the height "
-                                                      "of the closest vault found"))
+        handles.append(Line2D([], [], ls="none", marker="o", ms=7, mfc="none",
+                              mec=TECH_STYLE["reoptimised"]["color"],
+                              label="open marker, re-optimised: the height of the closest "
+                                    "vault found"))
     best = table.best()
     if best is not None:
         ax.plot([best[key]], [best["peak_height_m"]], ls="none", marker="*", ms=15,
@@ -197,7 +199,9 @@ def height_figure(table, base: Problem | None = None):
     ax.set_title(f"Peak height against {_labelled(key, base)[0]}: technique "
                  + " or ".join(TECH_STYLE[t]["label"].split(" (")[0] for t in table.techniques
                                if table.of(t)))
-    ax.legend(handles=handles, loc="best", frameon=False)
+    # below the axes: inside, it covered points near the grid's ends
+    fig.legend(handles=handles, loc="outside lower center", frameon=False, ncols=1,
+               fontsize=8)
     return fig
 
 
@@ -304,6 +308,18 @@ def near_best(table) -> tuple:
     return rows, {k: (min(r[k] for r in rows), max(r[k] for r in rows)) for k in table.keys}
 
 
+def range_edges(table, ranges) -> list:
+    """[(key, value)] of the near-best ranges (``near_best``) that end on an edge of the grid
+    (an axis of more than one value): the range may go on beyond it."""
+    out = []
+    for a in table.axes:
+        if a.key in ranges and len(a.values) > 1:
+            lo, hi = ranges[a.key]
+            out += [(a.key, v) for v in dict.fromkeys((lo, hi))
+                    if v in (min(a.values), max(a.values))]
+    return out
+
+
 def _thing(table) -> str:
     whats = {key_label(k)[2] for k in table.keys}
     return whats.pop() if len(whats) == 1 else "choice"
@@ -355,6 +371,15 @@ def summary_md(table, base: Problem, files=()) -> str:
         L.append("")
         L.append(f"Within 5 cm of the best ({best['peak_height_m'] - NEAR_BEST_M:.3f} m or "
                  f"more): {rng} ({len(rows)} of {len(table.of(best['technique']))} points).")
+        at = range_edges(table, ranges)
+        if at:
+            by = {}
+            for k, v in at:
+                by.setdefault(k, []).append(_fmt(v))
+            L.append("The range reaches the edge of the grid in "
+                     + ", ".join(f"{key_label(k, base)[0]} (at {' and '.join(v)})"
+                                 for k, v in by.items())
+                     + ": points beyond it may be within 5 cm too.")
         if best["technique"] == "reoptimised" and table.of("kept"):
             kb = table.best("kept")
             L.append("")
@@ -426,8 +451,9 @@ def summary_md(table, base: Problem, files=()) -> str:
               "strength or range limit of the problem at some instant (the problem's own, "
               "hand-tuned torques were not tuned to these limits):", ""]
         for r in beyond:
+            m = readable_units(r["missed"][len(sw.BREAKS_LIMITS):])
             L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
-                     f"({_TECH_WORD[r['technique']]}): {r['missed'][len(sw.BREAKS_LIMITS):]}")
+                     f"({_TECH_WORD[r['technique']]}): {m}")
     failed = [r for r in table.rows if r["outcome"] == "error"]
     bad = [r for r in table.rows if not sw.feasible(r) and r["outcome"] != "error"]
     if failed:
@@ -437,17 +463,19 @@ def summary_md(table, base: Problem, files=()) -> str:
               "running the same sweep into the same directory again computes them (the "
               "finished points are kept):", ""]
         for r in failed:
+            m = readable_units(r["missed"] or r["status"])
             L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
-                     f"({_TECH_WORD[r['technique']]}): {r['missed'] or r['status']}")
+                     f"({_TECH_WORD[r['technique']]}): {m}")
     if bad:
         L += ["", "## Points without a valid vault", "",
               "Kept: the problem's own torques, re-simulated, give no valid vault. Re-optimised: the "
               "reason says whether the verdict is conclusive (\"no vault meets every limit\": "
               f"the least violation shrank by less than {(1 - SHRINK) * 100:.0f} % with a finer "
               "mesh, the verdict's rule, not a proof) or no valid vault was only not found (\"not proven infeasible\", "
-              "\"stopped by the time limit\"). In full, as in sweep.csv's `missed`:", ""]
+              "\"stopped by the time limit\"). In full, as in sweep.csv's `missed` (there in SI "
+              "units: rad, rad/s, s):", ""]
         for r in bad:
-            m = r["missed"] or r["status"]
+            m = readable_units(r["missed"] or r["status"])
             L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
                      f"({_TECH_WORD[r['technique']]}): {m}")
     if files:
@@ -526,16 +554,13 @@ def sweep_to_dir(base: Problem, vary, out, technique="both", workers=None, sched
     """
     t0 = time.perf_counter()
     grid = sw.check_vary(base, vary)
-    if technique not in sw.TECHNIQUE_CHOICES:
-        raise sw.SweepError(f"--technique: must be one of {', '.join(sw.TECHNIQUE_CHOICES)} "
-                            f"(got {technique!r})")
+    techs = sw.techniques_of(technique)
     engine = sw.open_engine(workers, scheduler)     # a wrong address fails before writing
     try:
         store = SweepStore(out, base, grid, force=force, argv=argv)
     except BaseException:
         engine.close()
         raise
-    techs = sw.TECHNIQUE_CHOICES[technique]
     table = None
     try:
         table = sw.run(base, grid, technique=technique, done=store.done(),

@@ -16,7 +16,7 @@ import math
 import re
 
 from vaultopt.model.constants import G
-from vaultopt.solve.limits_check import Violation
+from vaultopt.solve.limits_check import READABLE_UNITS, Violation, pair
 
 DASH = "—"
 
@@ -199,3 +199,32 @@ def limits_words(record: dict, words: str = "limits_broken",
     if record.get(numbers) is not None and len(record[numbers]) == len(record.get(words) or []):
         return [Violation.from_dict(d).readable_words for d in record[numbers]]
     return list(record.get(words) or [])
+
+
+_NUM = r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?"
+#: "VALUE UNIT <relation> BOUND UNIT" of an angle or angular speed in the SI words of a limit
+_RAD_PAIR = re.compile(rf"({_NUM}) (rad/s|rad)\b(?!/) (<|>|[a-z ]*?(?:below|above)[a-z ]*?) "
+                       rf"({_NUM}) \2\b(?!/)")
+_RAD_ONE = re.compile(rf"({_NUM}) (rad/s|rad)\b(?!/)")
+_AT_T = re.compile(rf"\bat t = ({_NUM}) s\b")
+_T_IS = re.compile(rf"\bt = ({_NUM}) s\b")
+
+
+def readable_units(text: str) -> str:
+    """SI words of the solver and the simulator (a sweep row's ``missed``) in the units people
+    read: angles in degrees, angular speeds in degrees per second (a value and its limit with
+    enough digits to show their difference: ``limits_check.pair``), instants in ms after
+    take-off ("at t = 0.872 s" -> "at 872 ms"); other numbers as they are."""
+    def two(m):
+        u = READABLE_UNITS[m.group(2)]
+        a, b = pair(math.degrees(float(m.group(1))), math.degrees(float(m.group(4))))
+        return f"{a}{u} {m.group(3)} {b}{u}"
+
+    def one(m):
+        v = math.degrees(float(m.group(1)))
+        return f"{pair(v, v)[0]}{READABLE_UNITS[m.group(2)]}"
+
+    text = _RAD_PAIR.sub(two, text)
+    text = _RAD_ONE.sub(one, text)
+    text = _AT_T.sub(lambda m: f"at {ms(float(m.group(1)))}", text)
+    return _T_IS.sub(lambda m: f"t = {ms(float(m.group(1)))}", text)

@@ -126,24 +126,24 @@ class Violation:
         side = "above" if self.value > self.bound else "below"
         when = f"at {1e3 * self.time:.0f} ms" if readable else f"at t = {self.time:.3f} s"
         if self.key == "work_fraction_max":   # a share of the take-off energy: in percent
-            v, b = _pair(100.0 * self.value, 100.0 * self.bound)
+            v, b = pair(100.0 * self.value, 100.0 * self.bound)
             return (f"positive joint work {v} % of the take-off energy, {side} the limit {b} % "
                     f"{when}")
         if self.key in ("bar_x_min", "bar_x_max"):   # checked at release, of the flight's peak
-            v, b = _pair(self.value, self.bound)
+            v, b = pair(self.value, self.bound)
             where = ("short of the zone (on the box's side)" if self.value > self.bound
                      else "beyond the zone (towards the mat)")
             return (f"{self.quantity}: the flight's peak at x = {v} m, {where}, whose edge is "
                     f"at x = {b} m (the flight from the release {when})")
         if re.fullmatch(r"M\d+_omega0", self.key) and self.bound == 0.0:
-            v, _ = _pair(self.value, self.bound)   # "above its limit 0 N m" said nothing
+            v, _ = pair(self.value, self.bound)   # "above its limit 0 N m" said nothing
             return (f"{self.quantity} {v} {self.unit} {when}, the joint turning faster than the "
                     f"speed at which the torque-velocity limit leaves it no torque")
         value, bound, unit = self.value, self.bound, self.unit
         if readable and unit in READABLE_UNITS:
             unit = READABLE_UNITS[unit]
             value, bound = math.degrees(value), math.degrees(bound)
-        v, b = _pair(value, bound)
+        v, b = pair(value, bound)
         u = "" if not unit else unit if unit.startswith("°") else f" {unit}"
         return f"{self.quantity} {v}{u} {side} {self.limit} {b}{u} {when}"
 
@@ -174,7 +174,7 @@ def _pattern(key: str) -> str:
     return re.sub(r"^(d?M)\d+_", r"\1{k}_", key)
 
 
-def _pair(a: float, b: float) -> tuple[str, str]:
+def pair(a: float, b: float) -> tuple[str, str]:
     """a and b with enough significant digits (3 to 12) to show their difference to about two
     digits, and every digit before the decimal point: (10.06, 10) -> ("10.06", "10"),
     (493.07, 408.5) -> ("493", "408"), (-1604.2, -573) -> ("-1604", "-573")."""

@@ -76,6 +76,19 @@ log = logging.getLogger(__name__)
 TECHNIQUE_CHOICES = {"reoptimise": ("reoptimised",), "kept": ("kept",),
                      "both": ("reoptimised", "kept")}
 TECHNIQUES = ("reoptimised", "kept")
+#: the row value "reoptimised" also names the choice (the CLI's --technique and the API)
+TECHNIQUE_ALIASES = {"reoptimised": "reoptimise"}
+
+
+def techniques_of(technique: str) -> tuple:
+    """The techniques (row values) a ``technique`` choice runs ("reoptimise", or its row value
+    "reoptimised"; "kept"; "both"); a SweepError naming the choices for anything else."""
+    choice = TECHNIQUE_ALIASES.get(technique, technique)
+    if choice not in TECHNIQUE_CHOICES:
+        raise SweepError(f"technique: must be one of {', '.join(TECHNIQUE_CHOICES)} "
+                         f"(got {technique!r})")
+    return TECHNIQUE_CHOICES[choice]
+
 #: the columns of a row after the varied keys (sweep.csv)
 COLUMNS = ("technique", "converged", "verified", "outcome", "peak_height_m", "peak_x_m",
            "release_time_s", "work_fraction", "min_chord_ratio", "max_bending_moment_Nm",
@@ -162,13 +175,14 @@ class SweepError(ValueError):
 # ============================================================================ the grid
 @dataclass(frozen=True)
 class Axis:
-    """One varied key and its values (SI units, radians)."""
+    """One varied key and its values (SI units, radians), in increasing order (``2800:2400:3``
+    is the grid of ``2400:2800:3``: the same table, the same sweep directory)."""
 
     key: str
     values: tuple
 
     def __post_init__(self):
-        object.__setattr__(self, "values", tuple(float(v) for v in self.values))
+        object.__setattr__(self, "values", tuple(sorted(float(v) for v in self.values)))
 
 
 def parse_range(text: str, key: str = "") -> tuple:
@@ -550,7 +564,12 @@ class SweepTable:
         return self.keys + COLUMNS
 
     def of(self, technique: str) -> list:
-        """The rows of one technique, in grid order."""
+        """The rows of one technique ("reoptimised" or "kept"; "reoptimise" too), in grid
+        order; a SweepError for another name."""
+        technique = {v: k for k, v in TECHNIQUE_ALIASES.items()}.get(technique, technique)
+        if technique not in TECHNIQUES:
+            raise SweepError(f"technique: must be one of {', '.join(TECHNIQUES)} "
+                             f"(got {technique!r})")
         return [r for r in self.rows if r["technique"] == technique]
 
     def best(self, technique: str | None = None) -> dict | None:
@@ -798,16 +817,13 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
     SweepTable
     """
     try:
-        if technique not in TECHNIQUE_CHOICES:
-            raise SweepError(f"--technique: must be one of {', '.join(TECHNIQUE_CHOICES)} "
-                             f"(got {technique!r})")
+        techs = techniques_of(technique)
         grid = vary if isinstance(vary, Grid) else Grid(as_axes(vary))
         problems = point_problems(base, grid)
     except BaseException:
         if engine is not None:
             engine.close()
         raise
-    techs = TECHNIQUE_CHOICES[technique]
     done = dict(done or {})
     seed = grid.seed(base)
     rows = {k: d.row for k, d in done.items() if k[0] in techs}
@@ -993,6 +1009,6 @@ def check_vary(base: Problem, vary) -> Grid:
 
 
 __all__ = ["Axis", "Grid", "Done", "PointResult", "Task", "SweepTable", "SweepError", "COLUMNS",
-           "TECHNIQUES", "TECHNIQUE_CHOICES", "OWN_GUESS", "parse_vary", "parse_range",
+           "TECHNIQUES", "TECHNIQUE_CHOICES", "techniques_of", "OWN_GUESS", "parse_vary", "parse_range",
            "as_axes", "point_problems", "solve_point", "make_row", "feasible", "run",
            "check_vary", "default_workers", "BREAKS_LIMITS", "open_engine", "work_fraction", "point_index", "sort_rows"]
