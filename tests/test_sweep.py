@@ -721,6 +721,16 @@ def test_height_map_and_summary(ref):
     b = figure_files(rep.sweep_figures(t, ref))
     assert set(a) == {"figures/height_map.png", "figures/height_map.svg"}
     assert a == b                                               # byte-reproducible
+    fig = rep.height_map_figure(t, ref)
+    assert fig.get_suptitle().endswith("(white contours every 5 cm)")   # 6.50 ... 6.58 m
+    lo, hi = fig.axes[0].collections[0].get_clim()
+    assert hi - lo >= rep.MAP_MIN_SPAN_M - 1e-12       # a few cm are not the whole colour range
+    # a valid kept vault that breaks limits is ringed on the map too, with a legend entry
+    kept00 = next(r for r in t.rows if r["technique"] == "kept" and r["converged"])
+    kept00["missed"] = sw.BREAKS_LIMITS + "wrist torque rate x; shoulder angle y"
+    labels = [x.get_text() for x in rep.height_map_figure(t, ref).legends[0].get_texts()]
+    assert any(x.startswith("ringed: valid vault, breaks limits") for x in labels), labels
+    kept00["missed"] = ""
     md = rep.summary_md(t, ref)
     assert "**Best pole for this athlete: B = 2600 N m², L = 4.6 m -> 6.580 m**" in md
     # the release time as people read it (it read "release at 0.930 s")

@@ -238,6 +238,7 @@ def height_map_figure(table, base: Problem | None = None):
     ea, eb = _cells(va), _cells(vb)
     mesh = None
     contours = False
+    beyond = False       # a valid kept vault whose torques break limits of the problem
     best = table.best()
     for ax, t in zip(axes, techs):
         g = np.ma.masked_invalid(H[t])
@@ -253,6 +254,10 @@ def height_map_figure(table, base: Problem | None = None):
         for r in table.of(t):
             why = reason_of(r)
             if not why:
+                if n_limits_broken(r):     # valid, but beyond the athlete's limits: ringed
+                    beyond = True
+                    ax.plot([r[ka]], [r[kb]], ls="none", marker="o", ms=11, mfc="none",
+                            mec="w", mew=1.6, zorder=4)
                 continue
             i, j = va.index(r[ka]), vb.index(r[kb])
             k = reasons.index(why)
@@ -274,6 +279,10 @@ def height_map_figure(table, base: Problem | None = None):
     fig.colorbar(mesh, ax=list(axes), label="peak CoM height above ground (m)", format="%.2f")
     handles = [Patch(facecolor="0.85", edgecolor="0.35", hatch=HATCHES[k % len(HATCHES)],
                      label=why) for k, why in enumerate(reasons)]
+    if beyond:
+        handles.append(Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec="0.3",
+                              mew=1.3, label="ringed: valid vault, breaks limits of the problem "
+                                    "(summary.md)"))
     if best is not None:
         handles.append(Line2D([], [], ls="none", marker="*", ms=12, color="#ffbf00", mec="k",
                               mew=0.6, label=f"best: {best['peak_height_m']:.3f} m"))
