@@ -743,6 +743,13 @@ def test_height_map_and_summary(ref):
     assert "B = 2600 only, L in [4.4, 4.6]" in md
     assert ("The range reaches the edge of the grid in L (at 4.4 and 4.6): points beyond it "
             "may be within 5 cm too.") in md
+    # how much lower the next best is, and that one step stiffer gives no valid vault
+    assert "Next best: B = 2600 N m², L = 4.4 m, 2.0 cm lower." in md
+    assert ("One grid step from the best there is no valid vault: B = 2800 N m² (throws the "
+            "athlete back).") in md
+    # a verdict that is not conclusive is shaded lighter than a proven one on the map
+    assert rep._shade("peak short of the bar zone (not proven)") != rep._shade(
+        "peak short of the bar zone")
     assert "| kept | 6 | 1 | 5 | 5 throws the athlete back |" in md
     assert "| re-optimised | 6 | 4 | 2 | 2 throws the athlete back |" in md
     # the points without a valid vault, each reason in full (it was cut at 300 characters,

@@ -185,8 +185,8 @@ def height_figure(table, base: Problem | None = None):
     if closest:
         handles.append(Line2D([], [], ls="none", marker="o", ms=7, mfc="none",
                               mec=TECH_STYLE["reoptimised"]["color"],
-                              label="open marker, re-optimised: the height of the closest "
-                                    "vault found"))
+                              label="open markers: the height of the failed vault (kept) or "
+                                    "of the closest vault found (re-optimised)"))
     best = table.best()
     if best is not None:
         ax.plot([best[key]], [best["peak_height_m"]], ls="none", marker="*", ms=15,
@@ -203,6 +203,13 @@ def height_figure(table, base: Problem | None = None):
     fig.legend(handles=handles, loc="outside lower center", frameon=False, ncols=1,
                fontsize=8)
     return fig
+
+
+def _shade(why: str) -> str:
+    """The grey of a map cell without a valid vault: lighter where the verdict is not
+    conclusive ("(not proven)"), so that it differs from a proven one by more than its
+    hatch's direction."""
+    return "0.97" if why.endswith(f"({NOT_PROVEN})") else "0.80"
 
 
 def _cells(vals):
@@ -262,7 +269,7 @@ def height_map_figure(table, base: Problem | None = None):
             i, j = va.index(r[ka]), vb.index(r[kb])
             k = reasons.index(why)
             cell = ((ea[i], eb[j]), ea[i + 1] - ea[i], eb[j + 1] - eb[j])
-            ax.add_patch(Rectangle(*cell, facecolor="0.85", edgecolor="0.35",
+            ax.add_patch(Rectangle(*cell, facecolor=_shade(why), edgecolor="0.35",
                                    hatch=HATCHES[k % len(HATCHES)], lw=0.0))
             ax.add_patch(Rectangle(*cell, fill=False, edgecolor="w", lw=0.8))   # its border
         gx, gy = np.meshgrid(va, vb)
@@ -277,7 +284,7 @@ def height_map_figure(table, base: Problem | None = None):
         ax.set_title(TECH_STYLE[t]["label"])
         ax.grid(False)
     fig.colorbar(mesh, ax=list(axes), label="peak CoM height above ground (m)", format="%.2f")
-    handles = [Patch(facecolor="0.85", edgecolor="0.35", hatch=HATCHES[k % len(HATCHES)],
+    handles = [Patch(facecolor=_shade(why), edgecolor="0.35", hatch=HATCHES[k % len(HATCHES)],
                      label=why) for k, why in enumerate(reasons)]
     if beyond:
         handles.append(Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec="0.3",
@@ -315,6 +322,36 @@ def near_best(table) -> tuple:
     rows = [r for r in table.of(best["technique"])
             if sw.feasible(r) and r["peak_height_m"] >= best["peak_height_m"] - NEAR_BEST_M]
     return rows, {k: (min(r[k] for r in rows), max(r[k] for r in rows)) for k in table.keys}
+
+
+def _next_to_best(table, best, base) -> list:
+    """summary.md's lines on the best point's surroundings: the next best feasible point of
+    its technique and how much lower (a difference of millimetres is not a reason to prefer
+    a pole), and its grid neighbours (one step along an axis) that give no valid vault (the
+    best point then sits next to what does not work)."""
+    keys = [a.key for a in table.axes]
+    rows = table.of(best["technique"])
+    good = sorted((r for r in rows if sw.feasible(r) and r is not best),
+                  key=lambda r: -r["peak_height_m"])
+    out = []
+    if good:
+        nb = good[0]
+        out += ["", "Next best: " + ", ".join(_value_text(k, nb[k], base) for k in keys)
+                + f", {100 * (best['peak_height_m'] - nb['peak_height_m']):.1f} cm lower."]
+    near = []
+    for i, a in enumerate(table.axes):
+        j = a.values.index(best[a.key])
+        for jj in (j - 1, j + 1):
+            if 0 <= jj < len(a.values):
+                r = next((r for r in rows if all(
+                    r[k] == (a.values[jj] if k == a.key else best[k]) for k in keys)), None)
+                if r is not None and not sw.feasible(r):
+                    near.append(f"{_value_text(a.key, r[a.key], base)} ({reason_of(r)})")
+    if near:
+        out += ["", "One grid step from the best there is no valid vault: " + "; ".join(near)
+                + ". The best point is next to a value that gives none (a finer grid there "
+                "shows where valid vaults stop)."]
+    return out
 
 
 def range_edges(table, ranges) -> list:
@@ -367,6 +404,7 @@ def summary_md(table, base: Problem, files=()) -> str:
                  f"take-off energy; `{best['result_dir']}`)"
                  + (f": a valid vault that breaks {counted(n_limits_broken(best), 'limit')} of "
                     "the problem (below)." if n_limits_broken(best) else "."))
+        L += _next_to_best(table, best, base)
         edge = [key_label(a.key, base)[0] for a in table.axes
                 if len(a.values) > 1 and best[a.key] in (a.values[0], a.values[-1])]
         if edge:
