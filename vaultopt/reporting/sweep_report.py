@@ -493,41 +493,44 @@ def summary_md(table, base: Problem, files=()) -> str:
                   "of the closest vault found)."]
     beyond = [r for r in table.rows if sw.feasible(r) and n_limits_broken(r)]
     if beyond:
-        L += ["", "## Valid vaults that break limits of the problem", "",
-              "They release towards the mat and peak over the bar zone, but the torques break a "
-              "strength or range limit of the problem at some instant (the problem's own, "
-              "hand-tuned torques were not tuned to these limits):", ""]
-        for r in beyond:
-            m = readable_units(r["missed"][len(sw.BREAKS_LIMITS):])
-            L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
-                     f"({_TECH_WORD[r['technique']]}): {m}")
+        L += _point_list(
+            "Valid vaults that break limits of the problem",
+            "They release towards the mat and peak over the bar zone, but the torques break a "
+            "strength or range limit of the problem at some instant (the problem's own, "
+            "hand-tuned torques were not tuned to these limits):",
+            beyond, lambda r: r["missed"][len(sw.BREAKS_LIMITS):], keys, base)
     failed = [r for r in table.rows if r["outcome"] == "error"]
     bad = [r for r in table.rows if not sw.feasible(r) and r["outcome"] != "error"]
-    if failed:
-        # not computed: nothing is known of these points' vaults
-        L += ["", "## Points not computed", "",
-              "The computation of these points failed, so nothing is known of their vaults; "
-              "running the same sweep into the same directory again computes them (the "
-              "finished points are kept):", ""]
-        for r in failed:
-            m = readable_units(r["missed"] or r["status"])
-            L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
-                     f"({_TECH_WORD[r['technique']]}): {m}")
+    if failed:   # not computed: nothing is known of these points' vaults
+        L += _point_list(
+            "Points not computed",
+            "The computation of these points failed, so nothing is known of their vaults; "
+            "running the same sweep into the same directory again computes them (the "
+            "finished points are kept):", failed, lambda r: r["missed"] or r["status"], keys,
+            base)
     if bad:
-        L += ["", "## Points without a valid vault", "",
-              "Kept: the problem's own torques, re-simulated, give no valid vault. Re-optimised: the "
-              "reason says whether the verdict is conclusive (\"no vault meets every limit\": "
-              f"the least violation shrank by less than {(1 - SHRINK) * 100:.0f} % with a finer "
-              "mesh, the verdict's rule, not a proof) or no valid vault was only not found (\"not proven infeasible\", "
-              "\"stopped by the time limit\"). In full, as in sweep.csv's `missed` (there in SI "
-              "units: rad, rad/s, s):", ""]
-        for r in bad:
-            m = readable_units(r["missed"] or r["status"])
-            L.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
-                     f"({_TECH_WORD[r['technique']]}): {m}")
+        L += _point_list(
+            "Points without a valid vault",
+            "Kept: the problem's own torques, re-simulated, give no valid vault. Re-optimised: "
+            "the reason says whether the verdict is conclusive (\"no vault meets every limit\": "
+            f"the least violation shrank by less than {(1 - SHRINK) * 100:.0f} % with a finer "
+            "mesh, the verdict's rule, not a proof) or no valid vault was only not found (\"not "
+            "proven infeasible\", \"stopped by the time limit\"). In full, as in sweep.csv's "
+            "`missed` (there in SI units: rad, rad/s, s):",
+            bad, lambda r: r["missed"] or r["status"], keys, base)
     if files:
         L += ["", "Files: " + ", ".join(f"`{f}`" for f in files) + "."]
     return "\n".join(L) + "\n"
+
+
+def _point_list(title, intro, rows, words, keys, base) -> list:
+    """summary.md's section ``title``: ``intro``, then one item per row: its values, its
+    technique and ``words(row)`` in the units people read (``readable_units``)."""
+    out = ["", f"## {title}", "", intro, ""]
+    for r in rows:
+        out.append(f"* {', '.join(_value_text(k, r[k], base) for k in keys)} "
+                   f"({_TECH_WORD[r['technique']]}): {readable_units(words(r))}")
+    return out
 
 
 def n_limits_broken(row) -> int:
