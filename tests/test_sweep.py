@@ -519,7 +519,10 @@ def test_force_never_deletes_a_users_files_in_a_sweep_directory(swept, ref, tmp_
 
 def test_ctrl_c_keeps_finished_points_and_rerun_completes(tmp_path):
     out = tmp_path / "interrupted"
-    args = ["sweep", REF, "--vary", "pole.stiffness=2500:2550:2", "--technique", "reoptimise",
+    # three points walked in a chain (2500 the seed, then 2550, then 2600): the signal after the
+    # seed's row leaves at least the last point to do, even if the machine is slow to send it
+    # (a loaded machine once let the second point finish first, when there were two)
+    args = ["sweep", REF, "--vary", "pole.stiffness=2500:2600:3", "--technique", "reoptimise",
             "--set", "optimisation.mesh_intervals=6", "--workers", 1, "--out", out, "--quiet"]
     p = subprocess.Popen([sys.executable, "-m", "vaultopt", *map(str, args)], cwd=ROOT,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -539,18 +542,22 @@ def test_ctrl_c_keeps_finished_points_and_rerun_completes(tmp_path):
         if p.poll() is None:
             p.kill()
     assert p.returncode == 130, err
-    assert "interrupted; 1 finished point kept in" in err and "Traceback" not in err
-    assert stopped_in < 15.0          # stopped, not waiting for the running point (~2-5 s)
     rows = read_rows(out / "sweep.csv", ["pole.stiffness"])
-    assert [r["pole.stiffness"] for r in rows] == [2500.0]           # the seed, finished
+    n = len(rows)
+    assert f"interrupted; {n} finished point{'s' if n > 1 else ''} kept in" in err, err
+    assert "Traceback" not in err
+    assert stopped_in < 15.0          # stopped, not waiting for the running point (~2-5 s)
+    kept = [r["pole.stiffness"] for r in rows]
+    assert kept in ([2500.0], [2500.0, 2550.0]), kept              # the seed first, finished
     assert vaultopt.load_result(out / rows[0]["result_dir"]).kind == "optimise"
     assert not json.loads((out / "sweep.json").read_text())["complete"]
     r = cli(*args)
     assert r.returncode == 0, r.stderr
     rows2 = read_rows(out / "sweep.csv", ["pole.stiffness"])
-    assert [r["pole.stiffness"] for r in rows2] == [2500.0, 2550.0]
-    assert rows2[0]["wall_s"] == rows[0]["wall_s"]                   # kept, not recomputed
+    assert [r["pole.stiffness"] for r in rows2] == [2500.0, 2550.0, 2600.0]
+    assert [r["wall_s"] for r in rows2[:n]] == [r["wall_s"] for r in rows]  # kept, not redone
     assert rows2[1]["start"] == "pole.stiffness=2500"
+    assert rows2[2]["start"] == "pole.stiffness=2550"
     assert json.loads((out / "sweep.json").read_text())["complete"]
 
 

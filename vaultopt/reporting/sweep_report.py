@@ -331,15 +331,15 @@ def _next_to_best(table, best, base) -> list:
     best point then sits next to what does not work)."""
     keys = [a.key for a in table.axes]
     rows = table.of(best["technique"])
-    good = sorted((r for r in rows if sw.feasible(r) and r is not best),
-                  key=lambda r: -r["peak_height_m"])
+    good = sorted((r for r in rows if sw.feasible(r)
+                   and any(r[k] != best[k] for k in keys)), key=lambda r: -r["peak_height_m"])
     out = []
     if good:
         nb = good[0]
         out += ["", "Next best: " + ", ".join(_value_text(k, nb[k], base) for k in keys)
                 + f", {100 * (best['peak_height_m'] - nb['peak_height_m']):.1f} cm lower."]
     near = []
-    for i, a in enumerate(table.axes):
+    for a in table.axes:
         j = a.values.index(best[a.key])
         for jj in (j - 1, j + 1):
             if 0 <= jj < len(a.values):
