@@ -362,7 +362,7 @@ def range_edges(table, ranges) -> list:
         if a.key in ranges and len(a.values) > 1:
             lo, hi = ranges[a.key]
             out += [(a.key, v) for v in dict.fromkeys((lo, hi))
-                    if v in (min(a.values), max(a.values))]
+                    if v in (a.values[0], a.values[-1])]      # the values are in order
     return out
 
 
@@ -445,10 +445,9 @@ def summary_md(table, base: Problem, files=()) -> str:
                             f"({same['peak_height_m'] - kb['peak_height_m']:+.3f} m)"
                             if same is not None else "") + ".")
     L.append("")
-    n_failed = sum(r["outcome"] == "error" for r in table.rows)
     L.append("| technique | points | valid vault | no valid vault | reasons |"
-             + (" not computed |" if n_failed else ""))
-    L.append("|---|---:|---:|---:|---|" + ("---:|" if n_failed else ""))
+             + (" not computed |" if n_err else ""))
+    L.append("|---|---:|---:|---:|---|" + ("---:|" if n_err else ""))
     for t in table.techniques:
         rows = table.of(t)
         if not rows:
@@ -462,7 +461,7 @@ def summary_md(table, base: Problem, files=()) -> str:
         L.append(f"| {_TECH_WORD[t]} | {len(rows)} | {sum(sw.feasible(r) for r in rows)} | "
                  f"{sum(not sw.feasible(r) for r in rows) - err} | "
                  + ("; ".join(f"{n} {w}" for w, n in why.items()) or "–") + " |"
-                 + (f" {err} |" if n_failed else ""))
+                 + (f" {err} |" if n_err else ""))
     vi = varied_axes(table)
     if len(vi) == 1:
         key = table.axes[vi[0]].key

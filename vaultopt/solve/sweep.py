@@ -883,13 +883,11 @@ def run(base: Problem, vary, technique: str = "both", workers: int | None = None
                 try:
                     pr = fut.result()
                     computed = True
-                except BrokenProcessPool:
-                    if not computed:    # no worker ever finished a point: say why, stop
+                except Exception as exc:   # a worker died, the cluster went away ...
+                    if isinstance(exc, BrokenProcessPool) and not computed:
+                        # no worker ever finished a point: say why, stop
                         raise SweepError(NO_POINT_FINISHED) from None
-                    pr = PointResult(t, idx, None, math.nan, error=WORKER_DIED)
-                except Exception as exc:   # the cluster went away ...
-                    pr = PointResult(t, idx, None, math.nan,
-                                     error=failure_words(exc))
+                    pr = PointResult(t, idx, None, math.nan, error=failure_words(exc))
                 row = make_row(grid, pr, problems[idx])
                 if on_result is not None:
                     row = on_result(pr, problems[idx], row) or row
@@ -1009,6 +1007,7 @@ def check_vary(base: Problem, vary) -> Grid:
 
 
 __all__ = ["Axis", "Grid", "Done", "PointResult", "Task", "SweepTable", "SweepError", "COLUMNS",
-           "TECHNIQUES", "TECHNIQUE_CHOICES", "techniques_of", "OWN_GUESS", "parse_vary", "parse_range",
+           "TECHNIQUES", "TECHNIQUE_CHOICES", "techniques_of", "OWN_GUESS", "parse_vary",
+           "parse_range",
            "as_axes", "point_problems", "solve_point", "make_row", "feasible", "run",
            "check_vary", "default_workers", "BREAKS_LIMITS", "open_engine", "work_fraction", "point_index", "sort_rows"]
